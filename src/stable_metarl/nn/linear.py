@@ -105,10 +105,11 @@ class EquivariantWeight(nn.Module):
     def _pair_block(self, i: int, j: int, name: str, lead: tuple) -> torch.Tensor:
         coef = getattr(self, f"coef_{name}")
         basis = self._basis(name, coef)
-        m_out, m_in = coef.shape[-3], coef.shape[-2]
+        m_out, m_in, r = coef.shape[-3:]
         d_out, d_in = basis.shape[1], basis.shape[2]
-        blk = torch.einsum("...oir,rab->...oaib", coef, basis)
-        return blk.reshape(*lead, m_out * d_out, m_in * d_in)
+        # one matmul (m_out m_in, r) @ (r, d_out d_in), then the copy-major layout
+        flat = coef.reshape(*lead, m_out * m_in, r) @ basis.reshape(r, d_out * d_in)
+        return flat.view(*lead, m_out, m_in, d_out, d_in).transpose(-3, -2).reshape(*lead, m_out * d_out, m_in * d_in)
 
     def _expand_bias(self) -> torch.Tensor | None:
         if not self.has_bias:
@@ -117,13 +118,16 @@ class EquivariantWeight(nn.Module):
         ref = next(self.parameters(), None)
         dtype = ref.dtype if ref is not None else torch.float32
         device = ref.device if ref is not None else torch.device("cpu")
+        if len(self.rho_out.blocks) == 1 and self._bias_blocks:
+            coef = getattr(self, self._bias_blocks[0][1])
+            return (coef @ self._basis("bias_0", coef)).reshape(*lead, self.rho_out.dim)
         have = dict(self._bias_blocks)
         parts = []
         for j, (b_out, m_out) in enumerate(self.rho_out.blocks):
             if j in have:
                 coef = getattr(self, have[j])
                 basis = self._basis(f"bias_{j}", coef)
-                parts.append(torch.einsum("...mr,rd->...md", coef, basis).reshape(*lead, m_out * b_out.dim))
+                parts.append((coef @ basis).reshape(*lead, m_out * b_out.dim))
             else:
                 parts.append(torch.zeros(*lead, m_out * b_out.dim, dtype=dtype, device=device))
         return torch.cat(parts, dim=-1)
