@@ -40,9 +40,7 @@ def timed(fn, repeats: int, inner: int) -> tuple[float, float]:
 
 
 def plain_mlp(d_in: int, width: int, d_out: int) -> nn.Module:
-    return nn.Sequential(
-        nn.Linear(d_in, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(), nn.Linear(width, d_out)
-    )
+    return nn.Sequential(nn.Linear(d_in, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(), nn.Linear(width, d_out))
 
 
 def train_step(model, x):
@@ -131,7 +129,9 @@ def main(argv=None) -> int:
     print("|" + "---|" * (len(cols) + 3))
     for r in rows:
         vals = " | ".join(f"{r[c]:.3f}" for c in cols)
-        print(f"| {r['group']} ({r['copies']} regular copies) | {r['width']} | {vals} | {r['basis_build_ms_per_layer']:.1f} |")
+        print(
+            f"| {r['group']} ({r['copies']} regular copies) | {r['width']} | {vals} | {r['basis_build_ms_per_layer']:.1f} |"
+        )
     return 0
 
 

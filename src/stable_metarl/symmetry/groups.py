@@ -9,7 +9,8 @@ from stable_metarl.symmetry.group import FiniteGroup
 
 def rotation_matrix(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s], [s, c]])
+    # rounding makes rotations by multiples of 90° exact signed permutations (cos(pi/2) = 6e-17)
+    return np.round(np.array([[c, -s], [s, c]]), 15) + 0.0
 
 
 def trivial_group() -> FiniteGroup:

@@ -1,0 +1,163 @@
+import random
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import stable_metarl  # noqa: F401  (registers the ids)
+from stable_metarl.envs import ENV_IDS, NonStationaryEnv, Task, Toy1D, Toy1DMulti, Toy2D, check_symmetry, make_env
+
+
+@pytest.mark.parametrize("name", ENV_IDS)
+def test_check_env_passes(name):
+    env = gym.make(ENV_IDS[name]).unwrapped
+    check_env(env, skip_render_check=True)
+
+
+@pytest.mark.parametrize("name", ENV_IDS)
+def test_symmetry_conformance_exact(name):
+    env = make_env(name)
+    report = check_symmetry(env, num_tasks=4, num_states=6)
+    assert report.checks >= 4 * 6 * 2
+    assert report.ok(0.0), report
+
+
+def test_conformance_negative_control_detects_a_wrong_symmetry():
+    env = Toy1D()
+    sym = env.symmetry
+
+    class Broken(Toy1D):
+        @property
+        def symmetry(self):  # forgets to mirror the goal
+            return type(sym)(sym.group, sym.state_rep, sym.action_rep, lambda g, task: task)
+
+    report = check_symmetry(Broken(), num_tasks=3, num_states=3)
+    assert not report.ok(1e-6)
+
+
+def rollout(env, task, policy):
+    obs, _ = env.reset(options={"task": task})
+    total, done = 0.0, False
+    while not done:
+        obs, r, term, trunc, _ = env.step(policy(obs))
+        total += r
+        done = term or trunc
+    return total
+
+
+@pytest.mark.parametrize("env", [Toy1D(), Toy2D("C4"), Toy2D("D4"), Toy1DMulti()], ids=["1d", "c4", "d4", "multi"])
+def test_scripted_oracle_and_still_returns(env):
+    for split in ("train", "test", "ood"):
+        for task in env.sample_tasks(4, split, seed=3):
+            oracle = rollout(env, task, lambda x, t=task: env.oracle_action(x, t))
+            assert abs(oracle - env.oracle_return(task)) < 1e-9
+            still = rollout(env, task, lambda x: np.zeros(env.dim))
+            assert abs(still - env.still_return(task)) < 1e-9
+            assert oracle > still or np.allclose(task.target, 0)
+
+
+def test_toy1d_closed_forms_match_spec():
+    env = Toy1D()
+    task = Task(0, np.array([7.3]))
+    assert env.oracle_return(task) == pytest.approx(-sum(max(7.3 - 0.2 * t, 0) for t in range(1, 201)))
+    assert env.still_return(task) == pytest.approx(-200 * 7.3)
+
+
+def test_toy1d_splits():
+    env = Toy1D()
+    train = np.array([t.target[0] for t in env.sample_tasks(500, "train", 0)])
+    ood = np.array([t.target[0] for t in env.sample_tasks(500, "ood", 0)])
+    assert np.all((train > 0) & (train <= 25)) and np.all((ood < 0) & (ood >= -25))
+    test = np.array([t.target[0] for t in env.sample_tasks(500, "test", 0)])
+    assert not np.allclose(test, train)
+
+
+def test_toy2d_sectors():
+    for sym, sector in (("C4", np.pi / 2), ("D4", np.pi / 4)):
+        env = Toy2D(sym)
+        ang = lambda ts: np.mod(np.array([np.arctan2(t.target[1], t.target[0]) for t in ts]), 2 * np.pi)  # noqa: E731
+        train = ang(env.sample_tasks(300, "train", 1))
+        ood = ang(env.sample_tasks(300, "ood", 1))
+        assert np.all(train < sector) and np.all(ood >= sector)
+        assert all(np.linalg.norm(t.target) <= 10 for t in env.sample_tasks(300, "ood", 1))
+
+
+def test_sampling_is_seeded_and_leaves_global_rngs_alone():
+    env = Toy1DMulti()
+    np_state, py_state = np.random.get_state(), random.getstate()
+    a = env.sample_tasks(20, "train", seed=11)
+    b = env.sample_tasks(20, "train", seed=11)
+    c = env.sample_tasks(20, "train", seed=12)
+    assert a == b and a != c
+    assert {t.family for t in a} == {0, 1}
+    new_np = np.random.get_state()
+    assert all(np.array_equal(x, y) for x, y in zip(np_state[1:2], new_np[1:2], strict=True))
+    assert np_state[2:] == new_np[2:] and random.getstate() == py_state
+
+
+def test_bad_input_is_rejected():
+    env = Toy1D()
+    with pytest.raises(ValueError, match="split='validation'"):
+        env.sample_tasks(3, "validation", 0)
+    with pytest.raises(ValueError, match="outside the goal family's range"):
+        env.set_task(Task(0, np.array([30.0])))
+    with pytest.raises(ValueError, match="families"):
+        env.set_task(Task(1, np.array([0.5])))
+    env.reset()
+    with pytest.raises(ValueError, match=r"action has shape \(2,\), expected \(1,\)"):
+        env.step(np.zeros(2))
+    with pytest.raises(ValueError, match="unknown environment"):
+        make_env("toy3d")
+    batched = env.batched(4)
+    with pytest.raises(ValueError, match="got 2 tasks"):
+        batched.set_tasks(env.sample_tasks(2, "train", 0))
+
+
+@pytest.mark.parametrize("env", [Toy1D(), Toy2D("D4"), Toy1DMulti()], ids=["1d", "d4", "multi"])
+def test_batched_env_matches_single_env(env):
+    tasks = env.sample_tasks(6, "test", 5)
+    batched = env.batched(6)
+    batched.set_tasks(tasks)
+    xb = batched.reset()
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1.3, 1.3, size=(env.horizon, 6, env.dim))
+    rewards_b = []
+    for t in range(env.horizon):
+        xb, rb, trunc = batched.step(actions[t])
+        rewards_b.append(rb)
+    assert trunc
+    for i, task in enumerate(tasks):
+        env.reset(options={"task": task})
+        for t in range(env.horizon):
+            x, r, *_ = env.step(actions[t, i])
+            assert r == rewards_b[t][i]
+        assert np.array_equal(x, xb[i])
+
+
+def test_nonstationary_time_and_position_modes():
+    env = NonStationaryEnv(Toy1D(), mode="time", period=100, horizon=300)
+    sched = env.sample_tasks(1, "train", 0)[0]
+    assert len(sched.tasks) == 3
+    obs, info = env.reset(options={"task": sched})
+    seen = []
+    for _ in range(300):
+        obs, r, term, trunc, info = env.step(np.array([0.0]))
+        seen.append(info["task_index"])
+        assert r == pytest.approx(-abs(sched.tasks[info["task_index"]].target[0]))
+    assert trunc and seen[99] == 0 and seen[100] == 1 and seen[200] == 2
+    assert env.oracle_return(sched) > env.still_return(sched)
+    # batched form switches identically
+    b = env.batched(1)
+    b.set_tasks([sched])
+    b.reset()
+    idx = []
+    for _ in range(300):
+        idx.append(int(b.active_task_index()[0]))
+        b.step(np.zeros((1, 1)))
+    assert idx == seen
+    pos = NonStationaryEnv(Toy1D(), mode="position", distance=2.0, horizon=100)
+    sched = pos.sample_tasks(1, "train", 0)[0]
+    pos.reset(options={"task": sched})
+    changes = [pos.step(np.array([1.0]))[4]["task_index"] for _ in range(25)]
+    assert changes[9] == 0 and changes[10] == 1 and changes[20] == 2  # every 2.0 units = 10 steps
