@@ -129,9 +129,8 @@ def main(argv=None) -> int:
     print("|" + "---|" * (len(cols) + 3))
     for r in rows:
         vals = " | ".join(f"{r[c]:.3f}" for c in cols)
-        print(
-            f"| {r['group']} ({r['copies']} regular copies) | {r['width']} | {vals} | {r['basis_build_ms_per_layer']:.1f} |"
-        )
+        label = f"{r['group']} ({r['copies']} regular copies)"
+        print(f"| {label} | {r['width']} | {vals} | {r['basis_build_ms_per_layer']:.1f} |")
     return 0
 
 

@@ -15,12 +15,12 @@ from stable_metarl.nn import (
 from stable_metarl.symmetry import Representation, cyclic, dihedral, trivial_group
 
 
-def randomise(module: torch.nn.Module) -> None:
+def randomise(module: torch.nn.Module, scale: float = 1.0) -> None:
     """Random parameters everywhere, biases included, so no coefficient is accidentally zero."""
     with torch.no_grad():
         for p in module.parameters():
             if p.requires_grad:
-                p.normal_()
+                p.normal_(0.0, scale)
 
 
 @pytest.mark.parametrize("name", GROUPS)
@@ -57,7 +57,7 @@ def test_gru_and_heads_equivariant_float64(name):
 
     k = signed_permutation_rep(group)
     head = TanhGaussianHead(hidden, k).double()
-    randomise(head)
+    randomise(head, scale=0.3)  # keeps std away from the clamp, where log-probs reach 1e9
     h = torch.randn(9, hidden.dim, dtype=torch.float64)
     assert equivariance_error(head, [hidden], [k, k.abs()], [h]) < 1e-10
     noise = torch.randn(9, k.dim, dtype=torch.float64)
