@@ -1,0 +1,292 @@
+"""STABLE training, end to end (SPEC §5). One epoch:
+
+1. collect one episode in each of ``tasks_per_epoch`` train tasks, all stepped together;
+2. ``recon_steps`` ELBO steps on windows from the episodic replay;
+3. relabel: re-encode the buffer (CEMRL/STABLE) or encode each SAC batch on the fly (TIGR);
+4. ``policy_steps`` SAC updates;
+5. every ``eval_interval`` epochs, zero-shot deterministic evaluation on test and OOD tasks.
+
+The run directory gets config.yaml, metrics.jsonl, TensorBoard events, checkpoints/last.pt
+(atomic, everything needed to continue bit-for-bit on CPU) and summary.json / summary.md.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from stable_metarl.algorithms.agent import StableAgent
+from stable_metarl.algorithms.checkpoint import load_checkpoint, save_checkpoint
+from stable_metarl.algorithms.collector import rollout
+from stable_metarl.config import ConfigError, ExperimentConfig, config_from_dict
+from stable_metarl.envs import make_env
+from stable_metarl.eval.evaluator import evaluate
+from stable_metarl.eval.metrics import stability
+from stable_metarl.replay import EpisodicReplay
+from stable_metarl.sac.trainer import NonFiniteLossError
+from stable_metarl.utils.io import atomic_write_text
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN/inf; the last good checkpoint is kept."""
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    summary: dict
+
+
+def check_config(cfg: ExperimentConfig) -> None:
+    cfg.validate()
+    if cfg.train.policy_input != "sample" and cfg.train.symmetry_breaking == "latent_sample":
+        raise ConfigError(
+            f"train.symmetry_breaking='latent_sample' needs train.policy_input='sample' (got "
+            f"{cfg.train.policy_input!r}): a {cfg.train.policy_input} encoding is deterministic, so an "
+            "equivariant agent would stay at the symmetric fixed point; use 'stochastic_first_action'"
+        )
+
+
+class Experiment:
+    """Everything mutable about a run; ``state_dict``/``load_state_dict`` round-trip it."""
+
+    def __init__(self, cfg: ExperimentConfig) -> None:
+        check_config(cfg)
+        self.cfg = cfg
+        tr = cfg.train
+        if tr.threads:
+            torch.set_num_threads(tr.threads)
+        torch.manual_seed(tr.seed)
+        self.env = make_env(cfg.env.name)
+        self.agent = StableAgent(cfg, self.env.symmetry)
+        self.rng = np.random.default_rng(tr.seed)
+        self.train_tasks = self.env.sample_tasks(cfg.env.num_train_tasks, "train", tr.seed)
+        self.eval_tasks = {
+            "test": self.env.sample_tasks(cfg.env.num_test_tasks, "test", tr.seed),
+            "ood": self.env.sample_tasks(cfg.env.num_ood_tasks, "ood", tr.seed),
+        }
+        self.collector_env = self.env.batched(tr.tasks_per_epoch)
+        obs_dim = self.agent.spaces.state.dim
+        self.replay = EpisodicReplay(
+            tr.buffer_episodes,
+            self.collector_env.horizon,
+            obs_dim,
+            self.agent.spaces.action.dim,
+            self.agent.task_rep.dim,
+        )
+        self.epoch = 0
+        self.env_steps = 0
+        self.sac_updates = 0
+
+    # ------------------------------------------------------------------ one epoch
+    def run_epoch(self) -> dict:
+        cfg, tr = self.cfg, self.cfg.train
+        times: dict[str, float] = {}
+        t0 = time.perf_counter()
+        pick = self.rng.choice(
+            len(self.train_tasks), size=tr.tasks_per_epoch, replace=len(self.train_tasks) < tr.tasks_per_epoch
+        )
+        tasks = [self.train_tasks[i] for i in pick]
+        ro = rollout(self.agent, self.collector_env, tasks, deterministic=False, stochastic_first_action=False)
+        self.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc)
+        self.env_steps += ro.rew.numel()
+        times["collect_s"] = time.perf_counter() - t0
+        stats: dict[str, float] = {"train/return": float(ro.returns.mean())}
+        if self.epoch + 1 >= tr.initial_epochs:
+            t0 = time.perf_counter()
+            for _ in range(tr.recon_steps):
+                stats.update(self.agent.elbo_step(self.replay))
+            times["elbo_s"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            if tr.relabel == "buffer":
+                self.agent.relabel_buffer(self.replay)
+            times["relabel_s"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            for _ in range(tr.policy_steps):
+                stats.update(self.agent.sac.update(self.agent.sac_batch(self.replay)))
+            self.sac_updates += tr.policy_steps
+            times["sac_s"] = time.perf_counter() - t0
+        self.epoch += 1
+        record = {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates, **stats, **times}
+        if self.epoch % tr.eval_interval == 0 or self.epoch == tr.epochs:
+            t0 = time.perf_counter()
+            results, _ = self.evaluate()
+            for split, r in results.items():
+                for k in ("return", "score", "final_distance", "left_origin"):
+                    record[f"eval/{split}_{k}"] = r[k]
+            record["eval_s"] = time.perf_counter() - t0
+        return record
+
+    def evaluate(self):
+        return evaluate(
+            self.agent,
+            self.env,
+            self.eval_tasks,
+            stochastic_first_action=self.cfg.train.symmetry_breaking == "stochastic_first_action",
+        )
+
+    # ------------------------------------------------------------------ checkpointing
+    def state_dict(self) -> dict:
+        a = self.agent
+        return {
+            "agent": a.state_dict(),
+            "inference_opt": a.inference_opt.state_dict(),
+            "policy_opt": a.sac.policy_opt.state_dict(),
+            "critic_opt": a.sac.critic_opt.state_dict(),
+            "alpha_opt": a.sac.alpha_opt.state_dict(),
+            "replay": self.replay.state_dict(),
+            "counters": {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates},
+            "torch_rng": torch.get_rng_state(),
+            "numpy_rng": json.dumps(self.rng.bit_generator.state),  # big ints: stored as text
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        a = self.agent
+        a.load_state_dict(state["agent"])
+        a.inference_opt.load_state_dict(state["inference_opt"])
+        a.sac.policy_opt.load_state_dict(state["policy_opt"])
+        a.sac.critic_opt.load_state_dict(state["critic_opt"])
+        a.sac.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.replay.load_state_dict(state["replay"])
+        c = state["counters"]
+        self.epoch, self.env_steps, self.sac_updates = int(c["epoch"]), int(c["env_steps"]), int(c["sac_updates"])
+        torch.set_rng_state(state["torch_rng"])
+        self.rng.bit_generator.state = json.loads(state["numpy_rng"])
+
+
+def _read_metrics(path: Path, upto_epoch: int) -> list[dict]:
+    if not path.exists():
+        return []
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [r for r in rows if r["epoch"] <= upto_epoch]
+
+
+def summarize(cfg: ExperimentConfig, metrics: list[dict], wall_s: float) -> dict:
+    evals = [m for m in metrics if "eval/test_score" in m]
+    summary = {"epochs": metrics[-1]["epoch"] if metrics else 0, "wall_clock_s": wall_s}
+    if metrics:
+        summary["env_steps"] = metrics[-1]["env_steps"]
+    for split in ("test", "ood"):
+        scores = [m[f"eval/{split}_score"] for m in evals]
+        if scores:
+            st = stability(scores)
+            summary[split] = {"final_score": scores[-1], **st, "scores": scores}
+    summary["eval_epochs"] = [m["epoch"] for m in evals]
+    summary["group"] = cfg.env.group
+    summary["env"] = cfg.env.name
+    summary["seed"] = cfg.train.seed
+    return summary
+
+
+def _summary_markdown(summary: dict) -> str:
+    lines = [f"# Run summary — {summary['env']} (group: {summary['group']}, seed {summary['seed']})", ""]
+    lines.append(
+        f"- epochs: {summary['epochs']}, env steps: {summary.get('env_steps', 0)}, wall clock: {summary['wall_clock_s']:.0f} s"
+    )
+    for split in ("test", "ood"):
+        if split in summary:
+            s = summary[split]
+            lines.append(
+                f"- {split}: final normalised score {s['final_score']:.3f}, peak {s['peak']:.3f}, "
+                f"last-20% mean {s['last_window']:.3f}, stability {s['stability']:.3f}"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def train(
+    cfg: ExperimentConfig,
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after_epochs: int | None = None,
+) -> TrainResult:
+    """Train (or continue with ``resume``) in ``run_dir``. ``stop_after_epochs`` ends early, as a kill would."""
+    run_dir = Path(run_dir)
+    ckpt = run_dir / "checkpoints" / "last.pt"
+    if resume:
+        if not ckpt.exists():
+            raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
+        cfg = config_from_dict(yaml.safe_load((run_dir / "config.yaml").read_text()))
+    exp = Experiment(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    metrics_path = run_dir / "metrics.jsonl"
+    metrics: list[dict] = []
+    wall_before = 0.0
+    if resume:
+        state = load_checkpoint(ckpt)
+        exp.load_state_dict(state)
+        wall_before = float(state.get("wall_clock_s", 0.0))
+        metrics = _read_metrics(metrics_path, exp.epoch)  # drop epochs after the checkpoint
+        atomic_write_text(metrics_path, "".join(json.dumps(m) + "\n" for m in metrics))
+    else:
+        atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+        atomic_write_text(metrics_path, "")
+    writer = _tensorboard(run_dir)
+    start = time.perf_counter()
+    bar = _progress(cfg.train.epochs, exp.epoch, progress)
+    try:
+        while exp.epoch < cfg.train.epochs:
+            if stop_after_epochs is not None and exp.epoch >= stop_after_epochs:
+                break
+            try:
+                record = exp.run_epoch()
+            except NonFiniteLossError as err:
+                raise TrainingDiverged(
+                    f"training diverged: {err} in epoch {exp.epoch + 1}; the last good checkpoint "
+                    f"(epoch {exp.epoch}) is kept at {ckpt}"
+                ) from err
+            metrics.append(record)
+            with metrics_path.open("a") as f:
+                f.write(json.dumps(record) + "\n")
+            if writer is not None:
+                for k, v in record.items():
+                    if isinstance(v, float | int) and k != "epoch":
+                        writer.add_scalar(k, v, record["epoch"])
+            if exp.epoch % cfg.train.checkpoint_interval == 0 or exp.epoch == cfg.train.epochs:
+                state = exp.state_dict()
+                state["wall_clock_s"] = wall_before + time.perf_counter() - start
+                save_checkpoint(ckpt, state)
+            if bar is not None:
+                bar.update(1)
+                if "eval/test_score" in record:
+                    bar.set_postfix(test=f"{record['eval/test_score']:.2f}", ood=f"{record['eval/ood_score']:.2f}")
+    finally:
+        if bar is not None:
+            bar.close()
+        if writer is not None:
+            writer.close()
+    summary = summarize(cfg, metrics, wall_before + time.perf_counter() - start)
+    atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=2))
+    atomic_write_text(run_dir / "summary.md", _summary_markdown(summary))
+    return TrainResult(run_dir, summary)
+
+
+def load_experiment(run_dir: str | Path) -> Experiment:
+    run_dir = Path(run_dir)
+    cfg = config_from_dict(yaml.safe_load((run_dir / "config.yaml").read_text()))
+    exp = Experiment(cfg)
+    exp.load_state_dict(load_checkpoint(run_dir / "checkpoints" / "last.pt"))
+    return exp
+
+
+def _tensorboard(run_dir: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # TensorBoard is optional at run time
+        return None
+    return SummaryWriter(str(run_dir / "tb"))
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc="epochs", unit="epoch")

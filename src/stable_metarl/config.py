@@ -1,0 +1,229 @@
+"""Typed experiment configuration: every field documented where it is declared.
+
+One ``ExperimentConfig`` drives ``train``, ``eval`` and (later) sweeps. Presets are YAML files
+in ``stable_metarl/presets``; ``key=value`` overrides use dotted paths (``sac.hidden=128``).
+Bad keys or values raise ``ConfigError`` naming the key and what was expected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, get_args, get_origin, get_type_hints
+
+import yaml
+
+PRESET_DIR = Path(__file__).parent / "presets"
+
+
+class ConfigError(ValueError):
+    """A configuration key or value is invalid; the message names it."""
+
+
+@dataclass
+class EnvConfig:
+    name: str = "toy1d"  #: short env name (see stable_metarl.envs.ENV_IDS)
+    group: str = "declared"  #: "declared" (the env's symmetry) or "trivial" (non-equivariant baseline)
+    num_train_tasks: int = 80  #: size of the fixed pool of training tasks
+    num_test_tasks: int = 20  #: in-distribution evaluation tasks
+    num_ood_tasks: int = 20  #: out-of-distribution (mirrored) evaluation tasks
+
+
+@dataclass
+class EncoderConfig:
+    window: int = 8  #: T, number of past transitions the GRU sees (reference STABLE: 8)
+    hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
+    num_channels: int = 1  #: C, qualitatively distinct task families
+    num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
+    latent_dim: int = 1  #: n, dimension of z
+    decoder_hidden: int = 64  #: width of the state and reward decoders
+    decode: str = "window"  #: which transitions the decoders reconstruct: "last" | "window" | "episode"
+    lr: float = 3e-4  #: encoder/decoder learning rate (one of the report's key parameters)
+    batch_size: int = 256  #: windows per ELBO step
+    alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)
+    beta_kl: float = 1e-3  #: weight of KL(q(c,k|tau) || Uniform) (CEMRL: 1e-3)
+    prior_sigma: float = 1.0  #: std of the fixed prior components (a key parameter of the report)
+    prior_range: float = 4.0  #: base prior means lie on a grid in [0, prior_range] along the diagonal
+    learn_prior: bool = False  #: learn the base prior means and log-stds by the ELBO
+    reward_loss_scale: float = 0.04  #: rewards and states are decoded in units scaled by this
+
+
+@dataclass
+class SACConfig:
+    hidden: int = 128  #: units per hidden layer (the report's "SAC layer size")
+    layers: int = 2  #: hidden layers of policy and critics
+    lr: float = 3e-4  #: learning rate of policy, critics and temperature
+    batch_size: int = 256  #: transitions per update
+    gamma: float = 0.99  #: discount
+    tau: float = 0.005  #: Polyak factor of the target critics
+    reward_scale: float = 0.1  #: rewards are multiplied by this inside the critic target
+    target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
+    init_alpha: float = 0.1  #: initial temperature
+    learn_alpha: bool = True  #: tune the temperature toward the target entropy
+
+
+@dataclass
+class TrainConfig:
+    epochs: int = 60  #: training epochs
+    tasks_per_epoch: int = 20  #: tasks collected per epoch, one episode each, stepped together
+    initial_epochs: int = 2  #: epochs collected before the first update
+    recon_steps: int = 32  #: ELBO steps per epoch
+    policy_steps: int = 512  #: SAC updates per epoch
+    relabel: str = "buffer"  #: "buffer" (re-encode the whole buffer, CEMRL) or "batch" (per SAC batch, TIGR)
+    policy_input: str = "sample"  #: task representation for the policy: "sample" | "belief" | "grid"
+    grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
+    grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis
+    symmetry_breaking: str = "latent_sample"  #: "latent_sample" | "stochastic_first_action" | "none"
+    buffer_episodes: int = 2000  #: replay capacity in episodes
+    eval_interval: int = 2  #: evaluate every this many epochs (a key parameter of the report)
+    checkpoint_interval: int = 1  #: write a checkpoint every this many epochs
+    seed: int = 0  #: seeds torch, NumPy and task sampling
+    device: str = "cpu"  #: "cpu" or "cuda"
+    threads: int = 0  #: torch intra-op threads (0: leave torch's default)
+
+
+@dataclass
+class ExperimentConfig:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def validate(self) -> ExperimentConfig:
+        choices = {
+            "env.group": (self.env.group, ("declared", "trivial")),
+            "encoder.decode": (self.encoder.decode, ("last", "window", "episode")),
+            "train.relabel": (self.train.relabel, ("buffer", "batch")),
+            "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid")),
+            "train.symmetry_breaking": (
+                self.train.symmetry_breaking,
+                ("latent_sample", "stochastic_first_action", "none"),
+            ),
+            "train.device": (self.train.device.split(":")[0], ("cpu", "cuda")),
+        }
+        for key, (value, allowed) in choices.items():
+            if value not in allowed:
+                raise ConfigError(f"{key}={value!r}: expected one of {list(allowed)}")
+        positive = {
+            "encoder.window": self.encoder.window,
+            "encoder.hidden": self.encoder.hidden,
+            "encoder.num_channels": self.encoder.num_channels,
+            "encoder.num_clusters": self.encoder.num_clusters,
+            "encoder.latent_dim": self.encoder.latent_dim,
+            "encoder.lr": self.encoder.lr,
+            "encoder.batch_size": self.encoder.batch_size,
+            "encoder.prior_sigma": self.encoder.prior_sigma,
+            "sac.hidden": self.sac.hidden,
+            "sac.layers": self.sac.layers,
+            "sac.lr": self.sac.lr,
+            "sac.batch_size": self.sac.batch_size,
+            "sac.reward_scale": self.sac.reward_scale,
+            "sac.init_alpha": self.sac.init_alpha,
+            "train.epochs": self.train.epochs,
+            "train.tasks_per_epoch": self.train.tasks_per_epoch,
+            "train.eval_interval": self.train.eval_interval,
+            "train.buffer_episodes": self.train.buffer_episodes,
+            "train.grid_resolution": self.train.grid_resolution,
+            "env.num_train_tasks": self.env.num_train_tasks,
+            "env.num_test_tasks": self.env.num_test_tasks,
+            "env.num_ood_tasks": self.env.num_ood_tasks,
+        }
+        for key, value in positive.items():
+            if not value > 0:
+                raise ConfigError(f"{key}={value!r}: expected a positive number")
+        if not 0.0 < self.sac.gamma < 1.0:
+            raise ConfigError(f"sac.gamma={self.sac.gamma!r}: expected a value in (0, 1)")
+        if not 0.0 < self.sac.tau <= 1.0:
+            raise ConfigError(f"sac.tau={self.sac.tau!r}: expected a value in (0, 1]")
+        return self
+
+
+def _coerce(key: str, value: Any, typ: type) -> Any:
+    if get_origin(typ) is not None:
+        typ = get_args(typ)[0]
+    if typ is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.lower() in ("true", "1", "yes")
+        raise ConfigError(f"{key}={value!r}: expected a boolean (true/false)")
+    if typ is int:
+        if isinstance(value, bool):
+            raise ConfigError(f"{key}={value!r}: expected an integer")
+        try:
+            as_float = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key}={value!r}: expected an integer") from None
+        if not as_float.is_integer():
+            raise ConfigError(f"{key}={value!r}: expected an integer")
+        return int(as_float)
+    if typ is float:
+        if isinstance(value, bool):
+            raise ConfigError(f"{key}={value!r}: expected a number")
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key}={value!r}: expected a number") from None
+    if typ is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}={value!r}: expected a string")
+        return value
+    return value
+
+
+def apply_overrides(cfg: ExperimentConfig, overrides: dict[str, Any]) -> ExperimentConfig:
+    """Set dotted keys (``sac.hidden``) with type coercion; unknown keys raise ConfigError."""
+    sections = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if len(parts) != 2 or parts[0] not in sections:
+            raise ConfigError(
+                f"unknown config key {key!r}: expected <section>.<field> with section in {list(sections)}"
+            )
+        section = sections[parts[0]]
+        hints = get_type_hints(type(section))
+        if parts[1] not in hints:
+            raise ConfigError(f"unknown config key {key!r}: section {parts[0]!r} has fields {sorted(hints)}")
+        setattr(section, parts[1], _coerce(key, value, hints[parts[1]]))
+    return cfg
+
+
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def load_preset(name_or_path: str) -> ExperimentConfig:
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = PRESET_DIR / f"{name_or_path}.yaml"
+    if not path.exists():
+        known = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+        raise ConfigError(f"preset {name_or_path!r} not found: expected a YAML path or one of {known}")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"preset {path}: expected a mapping of sections")
+    return apply_overrides(ExperimentConfig(), flatten(data))
+
+
+def config_from_dict(data: dict) -> ExperimentConfig:
+    return apply_overrides(ExperimentConfig(), flatten(data)).validate()
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r}: expected key=value")
+        k, v = item.split("=", 1)
+        out[k.strip()] = yaml.safe_load(v) if v.strip() else v
+    return out

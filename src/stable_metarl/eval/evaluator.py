@@ -1,0 +1,35 @@
+"""Zero-shot evaluation within one episode on test and OOD tasks (SPEC §5 step 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stable_metarl.algorithms.collector import Rollout, rollout
+from stable_metarl.eval.metrics import normalized_score
+
+
+def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool) -> tuple[dict, dict[str, Rollout]]:
+    """Deterministic policy mean; returns per-split mean return and normalised score, and the rollouts."""
+    results, rollouts = {}, {}
+    for split, tasks in tasks_by_split.items():
+        ro = rollout(
+            agent, env.batched(len(tasks)), tasks, deterministic=True, stochastic_first_action=stochastic_first_action
+        )
+        returns = ro.returns.numpy().astype(np.float64)
+        scores = np.array(
+            [
+                normalized_score(r, env.oracle_return(t), env.still_return(t))
+                for r, t in zip(returns, tasks, strict=True)
+            ]
+        )
+        final_x = ro.next_obs[:, -1].numpy()
+        targets = np.array([np.asarray(getattr(t, "tasks", [t])[-1].target) for t in tasks])
+        results[split] = {
+            "return": float(returns.mean()),
+            "score": float(scores.mean()),
+            "scores": scores.tolist(),
+            "final_distance": float(np.linalg.norm(final_x - targets, axis=-1).mean()),
+            "left_origin": float(np.mean(np.abs(ro.next_obs[:, :10]).amax(dim=(1, 2)).numpy() > 0.1)),
+        }
+        rollouts[split] = ro
+    return results, rollouts

@@ -1,0 +1,50 @@
+"""Scores and aggregates (SPEC §6): normalised score, stability, IQM, bootstrap CIs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def normalized_score(ret: float, oracle: float, still: float) -> float:
+    """(R - R_still) / (R_oracle - R_still): 0 = standing still, 1 = oracle."""
+    denom = oracle - still
+    return float((ret - still) / denom) if abs(denom) > 1e-12 else 0.0
+
+
+def stability(scores) -> dict[str, float]:
+    """Mean of the last 20 % of evaluations / peak, and the largest drop after the peak."""
+    s = np.asarray(scores, dtype=np.float64)
+    if s.size == 0:
+        return {"stability": float("nan"), "max_drop_after_peak": float("nan"), "peak": float("nan")}
+    peak_i = int(np.argmax(s))
+    last = s[-max(1, int(np.ceil(0.2 * s.size))) :]
+    after = s[peak_i:]
+    drop = float(np.max(np.maximum.accumulate(after) - after)) if after.size else 0.0
+    ratio = float(last.mean() / s[peak_i]) if s[peak_i] > 0 else float("nan")
+    return {
+        "stability": ratio,
+        "max_drop_after_peak": drop,
+        "peak": float(s[peak_i]),
+        "last_window": float(last.mean()),
+    }
+
+
+def iqm(values) -> float:
+    """Interquartile mean: the mean of the middle 50 %."""
+    v = np.sort(np.asarray(values, dtype=np.float64).ravel())
+    n = v.size
+    lo, hi = int(np.floor(0.25 * n)), int(np.ceil(0.75 * n))
+    return float(v[lo:hi].mean()) if hi > lo else float(v.mean())
+
+
+def stratified_bootstrap_ci(scores: np.ndarray, stat=iqm, reps: int = 2000, alpha: float = 0.05, seed: int = 0):
+    """95 % CI of ``stat`` over a (seeds, tasks) matrix, resampling seeds and tasks within each seed."""
+    scores = np.asarray(scores, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    n_seeds, n_tasks = scores.shape
+    stats = np.empty(reps)
+    for i in range(reps):
+        s_idx = rng.integers(0, n_seeds, n_seeds)
+        t_idx = rng.integers(0, n_tasks, (n_seeds, n_tasks))
+        stats[i] = stat(scores[s_idx[:, None], t_idx])
+    return float(np.quantile(stats, alpha / 2)), float(np.quantile(stats, 1 - alpha / 2))

@@ -1,0 +1,83 @@
+"""The STABLE ELBO loss (SPEC §4, the report's §3.3).
+
+    sum_{c,k} q(c,k|tau) [ L_dec(c, z^(c,k)) + alpha_KL KL(q(z|tau,c,k) || p(z|c,k)) ]
+        + beta_KL KL(q(c,k|tau) || Uniform)
+
+(c, k) is enumerated exactly; z^(c,k) is one reparameterised sample per component.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from stable_metarl.inference.decoder import TransitionDecoder
+from stable_metarl.inference.encoder import Posterior
+
+
+def gaussian_kl(mean_q: torch.Tensor, var_q: torch.Tensor, mean_p: torch.Tensor, var_p: torch.Tensor) -> torch.Tensor:
+    """KL(N(mean_q, diag var_q) || N(mean_p, diag var_p)), summed over the last axis."""
+    return 0.5 * (torch.log(var_p / var_q) + (var_q + (mean_q - mean_p) ** 2) / var_p - 1.0).sum(-1)
+
+
+def categorical_kl_to_uniform(probs: torch.Tensor) -> torch.Tensor:
+    """KL(q || Uniform) over the flattened trailing (C, K) axes: sum q log q + log(CK)."""
+    flat = probs.flatten(-2)
+    return (flat * torch.log(flat.clamp_min(1e-12))).sum(-1) + math.log(flat.shape[-1])
+
+
+@dataclass
+class DecodeTargets:
+    """The transitions to reconstruct for every window: (B, D, ...) with a validity mask (B, D)."""
+
+    s: torch.Tensor
+    a: torch.Tensor
+    r: torch.Tensor
+    s_next: torch.Tensor
+    mask: torch.Tensor
+
+
+def elbo_loss(
+    posterior: Posterior,
+    prior_means: torch.Tensor,
+    prior_vars: torch.Tensor,
+    decoder: TransitionDecoder,
+    targets: DecodeTargets,
+    *,
+    alpha_kl: float,
+    beta_kl: float,
+    scale: float = 1.0,
+    noise: torch.Tensor | None = None,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Returns the mean loss over the batch and diagnostics.
+
+    ``scale`` multiplies states and rewards before the squared errors (keeps Toy1D's rewards of
+    up to 25 from dominating the KL terms). ``noise`` (B, C, K, n) fixes the reparameterisation.
+    """
+    B, C, K, n = posterior.means.shape
+    eps = torch.randn_like(posterior.means) if noise is None else noise
+    z = posterior.means + posterior.vars.sqrt() * eps  # (B, C, K, n)
+    D = targets.r.shape[1]
+    onehot = torch.eye(C, dtype=z.dtype, device=z.device)  # (C, C)
+    # broadcast to (B, C, K, D, .)
+    expand = lambda x: x[:, None, None].expand(B, C, K, *x.shape[1:])  # noqa: E731
+    s, a, s_next = expand(targets.s), expand(targets.a), expand(targets.s_next)
+    c_in = onehot[None, :, None, None, :].expand(B, C, K, D, C)
+    z_in = z[:, :, :, None, :].expand(B, C, K, D, n)
+    pred_s, pred_r = decoder(s, a, c_in, z_in)
+    err = 0.5 * ((scale * (pred_s - s_next)) ** 2).sum(-1) + 0.5 * (scale * (pred_r - expand(targets.r))) ** 2
+    mask = targets.mask[:, None, None, :].to(err.dtype)
+    dec = (err * mask).sum(-1) / mask.sum(-1).clamp_min(1.0)  # (B, C, K)
+    kl_z = gaussian_kl(posterior.means, posterior.vars, prior_means[None], prior_vars[None])  # (B, C, K)
+    per_window = (posterior.probs * (dec + alpha_kl * kl_z)).sum((-1, -2))
+    kl_cat = categorical_kl_to_uniform(posterior.probs)
+    loss = (per_window + beta_kl * kl_cat).mean()
+    stats = {
+        "elbo/loss": loss.item(),
+        "elbo/reconstruction": (posterior.probs * dec).sum((-1, -2)).mean().item(),
+        "elbo/kl_z": (posterior.probs * kl_z).sum((-1, -2)).mean().item(),
+        "elbo/kl_cluster": kl_cat.mean().item(),
+    }
+    return loss, stats

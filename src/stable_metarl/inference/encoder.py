@@ -1,0 +1,60 @@
+"""q(c, k, z | tau): equivariant GRU over the last T transitions with Gaussian-mixture heads (SPEC §4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from stable_metarl.inference.spaces import AgentSpaces
+from stable_metarl.nn import EquivariantGRU, EquivariantLinear, regular_hidden
+
+MIN_VARIANCE = 1e-6
+
+
+@dataclass
+class Posterior:
+    """The encoder's mixture for a batch B.
+
+    probs:  (B, C, K), joint q(c, k | tau), sums to 1 over (c, k); rep P per channel.
+    means:  (B, C, K, n), mean of q(z | tau, c, k); rep P (x) J.
+    vars:   (B, C, K, n), variances; rep P (x) abs(J).
+    """
+
+    probs: torch.Tensor
+    means: torch.Tensor
+    vars: torch.Tensor
+
+    def detach(self) -> Posterior:
+        return Posterior(self.probs.detach(), self.means.detach(), self.vars.detach())
+
+
+class MixtureEncoder(nn.Module):
+    """Window (B, T, transition.dim) -> Posterior.
+
+    The transition is (s, a, r, s', mask); masked (padded) steps are zeros with mask 0.
+    """
+
+    def __init__(self, spaces: AgentSpaces, hidden: int) -> None:
+        super().__init__()
+        self.spaces = spaces
+        h_rep = regular_hidden(spaces.group, hidden)
+        self.gru = EquivariantGRU(spaces.transition, h_rep)
+        C, O = spaces.num_channels, spaces.num_orbits
+        # logits: C copies of P (channel invariant, cluster permuted)
+        self.logits = EquivariantLinear(h_rep, spaces.clusters.copies(C))
+        # one head per (channel, orbit): means in regular (x) J, variances in regular (x) abs(J)
+        self.means = EquivariantLinear(h_rep, spaces.orbit_latent.copies(C * O))
+        self.raw_vars = EquivariantLinear(h_rep, spaces.orbit_latent.abs().copies(C * O))
+
+    def forward(self, window: torch.Tensor) -> Posterior:
+        _, h = self.gru(window)
+        B = h.shape[0]
+        C, K, n = self.spaces.num_channels, self.spaces.num_clusters, self.spaces.latent.dim
+        probs = F.softmax(self.logits(h), dim=-1).reshape(B, C, K)
+        # orbit j, element l, latent i: index ((c * O + j) * |G| + l) * n + i == (c * K + k) * n + i
+        means = self.means(h).reshape(B, C, K, n)
+        variances = F.softplus(self.raw_vars(h)).reshape(B, C, K, n) + MIN_VARIANCE
+        return Posterior(probs, means, variances)

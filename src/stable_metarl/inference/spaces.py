@@ -1,0 +1,93 @@
+"""The representations every STABLE network is built from (SPEC §1, §4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stable_metarl.envs.task import EnvSymmetry
+from stable_metarl.symmetry import Representation, cluster_permutation, direct_sum, trivial_group
+from stable_metarl.symmetry.group import FiniteGroup
+
+
+@dataclass(frozen=True)
+class AgentSpaces:
+    """Representations of state (L), action (K), latent (J), clusters (P), and the sizes.
+
+    With the trivial group every representation is trivial and every network is plain.
+    """
+
+    group: FiniteGroup
+    state: Representation  # L
+    action: Representation  # K, signed permutation
+    latent: Representation  # J, signed permutation
+    clusters: Representation  # P on one channel's K clusters
+    num_channels: int  # C
+
+    @property
+    def trivial(self) -> Representation:
+        return Representation.trivial(self.group)
+
+    @property
+    def num_clusters(self) -> int:
+        return self.clusters.dim
+
+    @property
+    def num_orbits(self) -> int:
+        return self.num_clusters // self.group.order
+
+    @property
+    def channels(self) -> Representation:
+        """One-hot c: C invariant entries."""
+        return self.trivial.copies(self.num_channels)
+
+    @property
+    def transition(self) -> Representation:
+        """(s, a, r, s', mask) fed to the encoder GRU: L + K + 1 + L + 1."""
+        return direct_sum(self.state, self.action, self.trivial, self.state, self.trivial)
+
+    @property
+    def orbit_latent(self) -> Representation:
+        """Means of the |G| clusters of one orbit: regular (x) J (cluster l <-> element h_l)."""
+        return Representation.regular(self.group).kron(self.latent)
+
+    def cluster_matrices(self) -> np.ndarray:
+        """P_g for all g, (|G|, K, K)."""
+        return self.clusters.matrices
+
+
+def build_spaces(
+    symmetry: EnvSymmetry, *, latent_dim: int, num_clusters: int, num_channels: int, equivariant: bool
+) -> AgentSpaces:
+    """Spaces for an env's declared symmetry, or all-trivial ones for the non-equivariant baseline.
+
+    J is the state representation (the latent lives where goals live, as in Toy1D/Toy2D); it
+    must be a signed permutation of the latent's dimension.
+    """
+    if not equivariant:
+        g = trivial_group()
+        plain = Representation.trivial(g)
+        return AgentSpaces(
+            g,
+            plain.copies(symmetry.state_rep.dim),
+            plain.copies(symmetry.action_rep.dim),
+            plain.copies(latent_dim),
+            cluster_permutation(g, num_clusters),
+            num_channels,
+        )
+    state = symmetry.state_rep
+    if state.dim != latent_dim or not state.is_monomial():
+        raise ValueError(
+            f"encoder.latent_dim={latent_dim}: the latent representation J defaults to the state "
+            f"representation {state.name!r} (dim {state.dim}), which must be a signed permutation "
+            "of the same dimension"
+        )
+    return AgentSpaces(
+        symmetry.group,
+        state,
+        symmetry.action_rep,
+        state,
+        cluster_permutation(symmetry.group, num_clusters),
+        num_channels,
+    )

@@ -1,0 +1,77 @@
+"""What the policy sees of the inferred task (SPEC §4): ``sample``, ``belief`` or ``grid``.
+
+All three are computed without gradient: the encoder learns only from the ELBO.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import torch
+
+from stable_metarl.inference.encoder import Posterior
+from stable_metarl.inference.spaces import AgentSpaces
+from stable_metarl.symmetry import Representation, direct_sum
+
+
+class TaskRepresentation:
+    def __init__(self, spaces: AgentSpaces, mode: str, *, grid_resolution: int = 16, grid_range: float = 6.0) -> None:
+        if mode not in ("sample", "belief", "grid"):
+            raise ValueError(f"policy_input={mode!r}: expected 'sample', 'belief' or 'grid'")
+        self.spaces, self.mode = spaces, mode
+        C, O = spaces.num_channels, spaces.num_orbits
+        if mode == "sample":
+            self.rep = direct_sum(spaces.channels, spaces.latent)
+        elif mode == "belief":
+            self.rep = direct_sum(
+                spaces.clusters.copies(C),
+                spaces.orbit_latent.copies(C * O),
+                spaces.orbit_latent.abs().copies(C * O),
+            )
+        else:
+            n = spaces.latent.dim
+            axis = np.linspace(-grid_range, grid_range, grid_resolution)  # symmetric about 0
+            self.grid = torch.tensor(list(itertools.product(axis, repeat=n)), dtype=torch.float32)  # (M, n)
+            self.rep = self._grid_rep(spaces, self.grid.double().numpy()).copies(C)
+
+    @staticmethod
+    def _grid_rep(spaces: AgentSpaces, points: np.ndarray) -> Representation:
+        """Grid points permute under the signed permutations J_g."""
+        if spaces.group.order == 1:
+            return spaces.trivial.copies(len(points))
+        index = {tuple(np.round(p, 9)): i for i, p in enumerate(points)}
+        perms = []
+        for gen in spaces.latent.generator_matrices:
+            perms.append([index[tuple(np.round(gen @ p, 9) + 0.0)] for p in points])
+        return Representation.permutation(spaces.group, perms, name="grid")
+
+    @property
+    def dim(self) -> int:
+        return self.rep.dim
+
+    @torch.no_grad()
+    def __call__(self, post: Posterior, noise: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        """Posterior over a batch B -> encoding (B, dim). ``noise`` = (gumbel (B, C*K), eps (B, n))
+        fixes the sample of the ``sample`` mode (for tests)."""
+        B, C, K, n = post.means.shape
+        if self.mode == "sample":
+            flat = post.probs.reshape(B, C * K)
+            if noise is None:
+                gumbel = -torch.log(-torch.log(torch.rand_like(flat).clamp(1e-20, 1.0)))
+                eps = torch.randn(B, n, dtype=post.means.dtype, device=post.means.device)
+            else:
+                gumbel, eps = noise
+            idx = torch.argmax(torch.log(flat.clamp_min(1e-30)) + gumbel, dim=-1)  # Gumbel-max sample of (c, k)
+            mean = post.means.reshape(B, C * K, n)[torch.arange(B), idx]
+            var = post.vars.reshape(B, C * K, n)[torch.arange(B), idx]
+            c = torch.nn.functional.one_hot(idx // K, C).to(mean.dtype)
+            return torch.cat([c, mean + var.sqrt() * eps], dim=-1)
+        if self.mode == "belief":
+            return torch.cat([post.probs.reshape(B, -1), post.means.reshape(B, -1), post.vars.reshape(B, -1)], dim=-1)
+        grid = self.grid.to(post.means)  # (M, n)
+        diff = grid[None, None, None] - post.means[:, :, :, None]  # (B, C, K, M, n)
+        log_n = -0.5 * (diff**2 / post.vars[:, :, :, None] + torch.log(2 * torch.pi * post.vars[:, :, :, None])).sum(-1)
+        density = (post.probs[..., None] * log_n.exp()).sum(2)  # (B, C, M)
+        density = density / density.sum((-1, -2), keepdim=True).clamp_min(1e-12)
+        return density.reshape(B, -1)

@@ -1,0 +1,3 @@
+from stable_metarl.replay.episodic import EpisodicReplay
+
+__all__ = ["EpisodicReplay"]

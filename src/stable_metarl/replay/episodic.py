@@ -1,0 +1,77 @@
+"""Episodic replay: whole episodes stored as rows, so context windows never cross episodes (SPEC §5).
+
+Row e holds one episode of one task: obs/act/rew/next_obs over its H steps, the task id, and
+the task encodings enc[e, t] (t = 0..H) of the context *before* step t, which SAC uses for
+(s_t, s_{t+1}). Windows are gathered by index arithmetic inside a row; steps before the
+episode start are zero with mask 0.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+class EpisodicReplay:
+    def __init__(self, capacity: int, horizon: int, obs_dim: int, act_dim: int, enc_dim: int) -> None:
+        self.capacity, self.horizon = int(capacity), int(horizon)
+        self.obs_dim, self.act_dim, self.enc_dim = obs_dim, act_dim, enc_dim
+        E, H = self.capacity, self.horizon
+        self.obs = torch.zeros(E, H, obs_dim)
+        self.act = torch.zeros(E, H, act_dim)
+        self.rew = torch.zeros(E, H)
+        self.next_obs = torch.zeros(E, H, obs_dim)
+        self.task_id = torch.zeros(E, dtype=torch.long)
+        self.enc = torch.zeros(E, H + 1, enc_dim)
+        self.size = 0
+        self.cursor = 0
+
+    @property
+    def transition_dim(self) -> int:
+        return 2 * self.obs_dim + self.act_dim + 2
+
+    def add(self, obs, act, rew, next_obs, task_id, enc) -> torch.Tensor:
+        """Add B episodes (B, H, .); returns their row indices."""
+        B = obs.shape[0]
+        rows = (self.cursor + torch.arange(B)) % self.capacity
+        self.obs[rows], self.act[rows], self.rew[rows] = obs, act, rew
+        self.next_obs[rows], self.task_id[rows], self.enc[rows] = next_obs, task_id, enc
+        self.cursor = int((self.cursor + B) % self.capacity)
+        self.size = min(self.size + B, self.capacity)
+        return rows
+
+    def transitions(self, rows: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+        """(s, a, r, s', 1) at (rows, times), zero rows (mask 0) where times < 0: (..., D_tr)."""
+        valid = times >= 0
+        t = times.clamp_min(0)
+        x = torch.cat(
+            [
+                self.obs[rows, t],
+                self.act[rows, t],
+                self.rew[rows, t, None],
+                self.next_obs[rows, t],
+                torch.ones_like(self.rew[rows, t, None]),
+            ],
+            dim=-1,
+        )
+        return x * valid[..., None]
+
+    def windows(self, rows: torch.Tensor, end: torch.Tensor, length: int) -> torch.Tensor:
+        """Context before step ``end``: transitions end-T .. end-1 of the same episode, (N, T, D_tr)."""
+        times = end[:, None] + torch.arange(-length, 0)[None]
+        return self.transitions(rows[:, None].expand_as(times), times)
+
+    def sample_index(self, n: int, generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        rows = torch.randint(0, self.size, (n,), generator=generator)
+        times = torch.randint(0, self.horizon, (n,), generator=generator)
+        return rows, times
+
+    def state_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("obs", "act", "rew", "next_obs", "task_id", "enc")} | {
+            "size": self.size,
+            "cursor": self.cursor,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        for k in ("obs", "act", "rew", "next_obs", "task_id", "enc"):
+            getattr(self, k).copy_(state[k])
+        self.size, self.cursor = int(state["size"]), int(state["cursor"])

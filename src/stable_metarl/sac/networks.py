@@ -1,0 +1,45 @@
+"""Equivariant SAC networks: tanh-Gaussian policy (mean in K) and an invariant twin-critic ensemble."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from stable_metarl.inference.spaces import AgentSpaces
+from stable_metarl.nn import EquivariantMLP, TanhGaussianHead, regular_hidden, tanh_gaussian_sample
+from stable_metarl.symmetry import Representation, direct_sum
+
+
+class Policy(nn.Module):
+    """pi(a | s, e): (B, L) x (B, E) -> action (B, A) and log-prob (B,)."""
+
+    def __init__(self, spaces: AgentSpaces, encoding: Representation, hidden: int, layers: int) -> None:
+        super().__init__()
+        h = regular_hidden(spaces.group, hidden)
+        self.trunk = EquivariantMLP(direct_sum(spaces.state, encoding), [h] * (layers - 1), h)
+        self.head = TanhGaussianHead(h, spaces.action)
+
+    def distribution(self, s: torch.Tensor, e: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """mean (B, A) in K, log-std (B, A) in abs(K), before the tanh."""
+        return self.head(torch.relu(self.trunk(torch.cat([s, e], dim=-1))))
+
+    def forward(self, s, e, *, deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, log_std = self.distribution(s, e)
+        return tanh_gaussian_sample(mean, log_std, deterministic=deterministic)
+
+
+class EnsembleCritic(nn.Module):
+    """Twin Q(s, a, e), invariant, evaluated as one batched ensemble: -> (members, B)."""
+
+    def __init__(
+        self, spaces: AgentSpaces, encoding: Representation, hidden: int, layers: int, members: int = 2
+    ) -> None:
+        super().__init__()
+        h = regular_hidden(spaces.group, hidden)
+        rep_in = direct_sum(spaces.state, spaces.action, encoding)
+        self.members = members
+        self.net = EquivariantMLP(rep_in, [h] * layers, spaces.trivial, ensemble=members)
+
+    def forward(self, s: torch.Tensor, a: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([s, a, e], dim=-1)
+        return self.net(x.unsqueeze(0).expand(self.members, *x.shape)).squeeze(-1)

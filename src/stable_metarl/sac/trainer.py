@@ -1,0 +1,100 @@
+"""SAC optimisation: one ``update(batch)`` = critic step, policy step, temperature step, Polyak."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import torch
+
+from stable_metarl.sac.losses import SACBatch, alpha_loss, critic_loss, critic_target, policy_loss, polyak_update
+from stable_metarl.sac.networks import EnsembleCritic, Policy
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss became NaN or inf; ``name`` says which."""
+
+    def __init__(self, name: str, value: float) -> None:
+        super().__init__(f"loss {name!r} is not finite ({value})")
+        self.name = name
+
+
+def check_finite(name: str, loss: torch.Tensor) -> None:
+    if not torch.isfinite(loss):
+        raise NonFiniteLossError(name, loss.item())
+
+
+def make_adam(params, lr: float) -> torch.optim.Optimizer:
+    params = list(params)
+    try:  # fused Adam is 5-15 % faster on CPU (shared/reference/anchors.md)
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError):
+        return torch.optim.Adam(params, lr=lr)
+
+
+class SACTrainer(torch.nn.Module):
+    def __init__(
+        self,
+        policy: Policy,
+        critic: EnsembleCritic,
+        *,
+        action_dim: int,
+        lr: float,
+        gamma: float,
+        tau: float,
+        reward_scale: float,
+        target_entropy_factor: float,
+        init_alpha: float,
+        learn_alpha: bool,
+    ) -> None:
+        super().__init__()
+        self.policy, self.critic = policy, critic
+        self.target_critic = copy.deepcopy(critic).eval()
+        for p in self.target_critic.parameters():
+            p.requires_grad_(False)
+        self.log_alpha = torch.nn.Parameter(torch.tensor(math.log(init_alpha)), requires_grad=learn_alpha)
+        self.gamma, self.tau, self.reward_scale = gamma, tau, reward_scale
+        self.target_entropy = -target_entropy_factor * action_dim
+        self.learn_alpha = learn_alpha
+        self.policy_opt = make_adam(policy.parameters(), lr)
+        self.critic_opt = make_adam(critic.parameters(), lr)
+        self.alpha_opt = make_adam([self.log_alpha], lr)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        self.target_critic.eval()  # target weights stay cached between Polyak updates
+        return self
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.exp().detach()
+
+    def update(self, batch: SACBatch) -> dict[str, float]:
+        alpha = self.alpha
+        target = critic_target(batch, self.policy, self.target_critic, alpha, self.gamma, self.reward_scale)
+        c_loss, stats = critic_loss(batch, self.critic, target)
+        check_finite("sac/critic_loss", c_loss)
+        self.critic_opt.zero_grad(set_to_none=True)
+        c_loss.backward()
+        self.critic_opt.step()
+
+        for p in self.critic.parameters():  # the policy step must not move the critic
+            p.requires_grad_(False)
+        p_loss, logp, p_stats = policy_loss(batch, self.policy, self.critic, alpha)
+        for p in self.critic.parameters():
+            p.requires_grad_(True)
+        check_finite("sac/policy_loss", p_loss)
+        self.policy_opt.zero_grad(set_to_none=True)
+        p_loss.backward()
+        self.policy_opt.step()
+        stats.update(p_stats)
+
+        if self.learn_alpha:
+            a_loss, a_stats = alpha_loss(self.log_alpha, logp, self.target_entropy)
+            check_finite("sac/alpha_loss", a_loss)
+            self.alpha_opt.zero_grad(set_to_none=True)
+            a_loss.backward()
+            self.alpha_opt.step()
+            stats.update(a_stats)
+        polyak_update(self.critic, self.target_critic, self.tau)
+        return stats
