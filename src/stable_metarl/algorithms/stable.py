@@ -86,7 +86,7 @@ class Experiment:
 
     # ------------------------------------------------------------------ one epoch
     def run_epoch(self) -> dict:
-        cfg, tr = self.cfg, self.cfg.train
+        tr = self.cfg.train
         times: dict[str, float] = {}
         t0 = time.perf_counter()
         pick = self.rng.choice(
@@ -186,9 +186,8 @@ def summarize(cfg: ExperimentConfig, metrics: list[dict], wall_s: float) -> dict
 
 def _summary_markdown(summary: dict) -> str:
     lines = [f"# Run summary — {summary['env']} (group: {summary['group']}, seed {summary['seed']})", ""]
-    lines.append(
-        f"- epochs: {summary['epochs']}, env steps: {summary.get('env_steps', 0)}, wall clock: {summary['wall_clock_s']:.0f} s"
-    )
+    steps, wall = summary.get("env_steps", 0), summary["wall_clock_s"]
+    lines.append(f"- epochs: {summary['epochs']}, env steps: {steps}, wall clock: {wall:.0f} s")
     for split in ("test", "ood"):
         if split in summary:
             s = summary[split]

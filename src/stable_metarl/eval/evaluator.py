@@ -29,7 +29,7 @@ def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool)
             "score": float(scores.mean()),
             "scores": scores.tolist(),
             "final_distance": float(np.linalg.norm(final_x - targets, axis=-1).mean()),
-            "left_origin": float(np.mean(np.abs(ro.next_obs[:, :10]).amax(dim=(1, 2)).numpy() > 0.1)),
+            "left_origin": float((ro.next_obs[:, :10].abs().amax(dim=(1, 2)) > 0.1).float().mean()),
         }
         rollouts[split] = ro
     return results, rollouts

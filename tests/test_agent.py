@@ -1,0 +1,277 @@
+"""STABLE agent components: equivariance over every group element, analytic checks, gradient routing."""
+
+import numpy as np
+import pytest
+import torch
+
+from stable_metarl.algorithms.agent import StableAgent
+from stable_metarl.config import ExperimentConfig, apply_overrides
+from stable_metarl.envs import Toy1D, Toy2D
+from stable_metarl.inference import (
+    DecodeTargets,
+    MixtureEncoder,
+    SymmetricPrior,
+    TaskRepresentation,
+    TransitionDecoder,
+    build_spaces,
+    categorical_kl_to_uniform,
+    elbo_loss,
+    gaussian_kl,
+)
+from stable_metarl.nn import act, equivariance_error
+from stable_metarl.sac import EnsembleCritic, Policy
+from stable_metarl.symmetry import direct_sum
+
+CASES = {
+    "toy1d-C2": (Toy1D(), 1, 4),
+    "toy2d-C4": (Toy2D("C4"), 2, 8),
+    "toy2d-D4": (Toy2D("D4"), 2, 8),
+}
+
+
+def spaces_for(case, channels=2):
+    env, n, k = CASES[case]
+    return build_spaces(env.symmetry, latent_dim=n, num_clusters=k, num_channels=channels, equivariant=True)
+
+
+def randomise(module, scale=0.5):
+    torch.manual_seed(123)
+    with torch.no_grad():
+        for p in module.parameters():
+            if p.requires_grad:
+                p.normal_(0.0, scale)
+
+
+def posterior_reps(sp):
+    C, O = sp.num_channels, sp.num_orbits
+    return [sp.clusters.copies(C), sp.orbit_latent.copies(C * O), sp.orbit_latent.abs().copies(C * O)]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_encoder_equivariant(case):
+    sp = spaces_for(case)
+    enc = MixtureEncoder(sp, 16).double()
+    randomise(enc)
+    windows = torch.randn(6, 5, sp.transition.dim, dtype=torch.float64)
+
+    def fn(w):
+        post = enc(w)
+        return post.probs.flatten(1), post.means.flatten(1), post.vars.flatten(1)
+
+    assert equivariance_error(fn, [sp.transition], posterior_reps(sp), [windows]) < 1e-10
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_prior_means_are_group_copies_of_base_means(case):
+    sp = spaces_for(case)
+    prior = SymmetricPrior(sp, sigma=0.7, grid_range=4.0, learn=True).double()
+    randomise(prior)
+    means, var = prior()
+    G = sp.group.order
+    for c in range(sp.num_channels):
+        for j in range(sp.num_orbits):
+            mu = prior.base_means[c, j].detach().numpy()
+            s2 = np.exp(2 * prior.base_log_std[c, j].detach().numpy())
+            for l in range(G):
+                J = sp.latent.matrices[l]
+                assert np.allclose(means[c, j * G + l].detach().numpy(), J @ mu, atol=1e-12)
+                assert np.allclose(var[c, j * G + l].detach().numpy(), np.abs(J) @ s2, atol=1e-12)
+    # regression for the reference code's sign bug (mean * -(k mod 2)): in C2 the mirror cluster
+    # of a positive base mean is negative, and never zero
+    if G == 2:
+        fixed = SymmetricPrior(sp, sigma=1.0, grid_range=4.0, learn=False)
+        m, _ = fixed()
+        assert torch.all(m[:, 0::2] > 0) and torch.all(m[:, 1::2] == -m[:, 0::2])
+    # the prior is a symmetric mixture: P_g (x) J_g maps it onto itself
+    flat_m, flat_v = means.reshape(1, -1), var.reshape(1, -1)
+    orbit = sp.orbit_latent.copies(sp.num_channels * sp.num_orbits)
+    for g in range(G):
+        assert torch.allclose(act(orbit, g, flat_m), flat_m, atol=1e-12)
+        assert torch.allclose(act(orbit.abs(), g, flat_v), flat_v, atol=1e-12)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_decoder_equivariant(case):
+    sp = spaces_for(case)
+    dec = TransitionDecoder(sp, 16).double()
+    randomise(dec)
+    B = 7
+    s, a = torch.randn(B, sp.state.dim, dtype=torch.float64), torch.randn(B, sp.action.dim, dtype=torch.float64)
+    c = torch.nn.functional.one_hot(torch.randint(0, 2, (B,)), 2).double()
+    z = torch.randn(B, sp.latent.dim, dtype=torch.float64)
+    reps_in = [sp.state, sp.action, sp.channels, sp.latent]
+    assert equivariance_error(dec, reps_in, [sp.state, sp.trivial], [s, a, c, z]) < 1e-10
+
+
+@pytest.mark.parametrize("mode", ["sample", "belief", "grid"])
+@pytest.mark.parametrize("case", CASES)
+def test_task_representation_equivariant(case, mode):
+    sp = spaces_for(case)
+    tr = TaskRepresentation(sp, mode, grid_resolution=6, grid_range=3.0)
+    B, C, K, n = 5, sp.num_channels, sp.num_clusters, sp.latent.dim
+    torch.manual_seed(0)
+    probs = torch.softmax(torch.randn(B, C * K, dtype=torch.float64), -1)
+    means = torch.randn(B, C * K * n, dtype=torch.float64)
+    var = torch.rand(B, C * K * n, dtype=torch.float64) + 0.3
+    from stable_metarl.inference import Posterior
+
+    gumbel = -torch.log(-torch.log(torch.rand(B, C * K, dtype=torch.float64)))
+    eps = torch.randn(B, n, dtype=torch.float64)
+
+    def fn(p, m, v, g, e):
+        post = Posterior(p.reshape(B, C, K), m.reshape(B, C, K, n), v.reshape(B, C, K, n))
+        return tr(post, noise=(g, e))
+
+    reps = posterior_reps(sp)
+    err = equivariance_error(fn, [*reps, sp.clusters.copies(C), sp.latent], [tr.rep], [probs, means, var, gumbel, eps])
+    assert err < 1e-10
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_policy_and_critic_equivariant_with_negative_control(case):
+    sp = spaces_for(case)
+    enc_rep = direct_sum(sp.channels, sp.latent)
+    pol = Policy(sp, enc_rep, 32, 2).double()
+    q = EnsembleCritic(sp, enc_rep, 32, 2).double()
+    randomise(pol, 0.3)
+    randomise(q)
+    B = 9
+    s = torch.randn(B, sp.state.dim, dtype=torch.float64)
+    e = torch.randn(B, enc_rep.dim, dtype=torch.float64)
+    a = torch.rand(B, sp.action.dim, dtype=torch.float64) * 2 - 1
+    assert equivariance_error(pol.distribution, [sp.state, enc_rep], [sp.action, sp.action.abs()], [s, e]) < 1e-10
+    noise = torch.randn(B, sp.action.dim, dtype=torch.float64)
+
+    def sample(s_, e_, n_):
+        from stable_metarl.nn import tanh_gaussian_sample
+
+        return tanh_gaussian_sample(*pol.distribution(s_, e_), noise=n_)
+
+    assert equivariance_error(sample, [sp.state, enc_rep, sp.action], [sp.action, sp.trivial], [s, e, noise]) < 1e-10
+    assert (
+        equivariance_error(lambda *x: q(*x).T, [sp.state, sp.action, enc_rep], [sp.trivial.copies(2)], [s, a, e])
+        < 1e-10
+    )
+    # negative control: a plain critic of the same inputs is not invariant
+    plain = torch.nn.Sequential(
+        torch.nn.Linear(sp.state.dim + sp.action.dim + enc_rep.dim, 32), torch.nn.Tanh(), torch.nn.Linear(32, 1)
+    ).double()
+    plain_q = lambda s_, a_, e_: plain(torch.cat([s_, a_, e_], -1))  # noqa: E731
+    assert equivariance_error(plain_q, [sp.state, sp.action, enc_rep], [sp.trivial], [s, a, e]) > 1e-3
+
+
+def test_gaussian_kl_matches_monte_carlo():
+    torch.manual_seed(0)
+    mq, vq = torch.tensor([0.3, -1.0], dtype=torch.float64), torch.tensor([0.5, 2.0], dtype=torch.float64)
+    mp, vp = torch.tensor([0.0, 0.5], dtype=torch.float64), torch.tensor([1.0, 1.5], dtype=torch.float64)
+    x = mq + vq.sqrt() * torch.randn(100_000, 2, dtype=torch.float64)
+    logq = torch.distributions.Normal(mq, vq.sqrt()).log_prob(x).sum(-1)
+    logp = torch.distributions.Normal(mp, vp.sqrt()).log_prob(x).sum(-1)
+    mc = (logq - logp).mean()
+    exact = gaussian_kl(mq, vq, mp, vp)
+    assert abs(mc - exact) / exact < 0.01
+
+
+def test_elbo_equals_brute_force_sum():
+    sp = spaces_for("toy1d-C2", channels=2)
+    dec = TransitionDecoder(sp, 16).double()
+    randomise(dec)
+    torch.manual_seed(1)
+    B, C, K, n, D = 3, 2, 4, 1, 4
+    from stable_metarl.inference import Posterior
+
+    post = Posterior(
+        torch.softmax(torch.randn(B, C * K, dtype=torch.float64), -1).reshape(B, C, K),
+        torch.randn(B, C, K, n, dtype=torch.float64),
+        torch.rand(B, C, K, n, dtype=torch.float64) + 0.2,
+    )
+    pm, pv = torch.randn(C, K, n, dtype=torch.float64), torch.rand(C, K, n, dtype=torch.float64) + 0.5
+    tg = DecodeTargets(
+        torch.randn(B, D, 1, dtype=torch.float64),
+        torch.randn(B, D, 1, dtype=torch.float64),
+        torch.randn(B, D, dtype=torch.float64),
+        torch.randn(B, D, 1, dtype=torch.float64),
+        torch.tensor([[1, 1, 0, 1]] * B, dtype=torch.bool),
+    )
+    noise = torch.randn(B, C, K, n, dtype=torch.float64)
+    loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.3, beta_kl=0.7, scale=0.5, noise=noise)
+    total = 0.0
+    for b in range(B):
+        for c in range(C):
+            for k in range(K):
+                z = post.means[b, c, k] + post.vars[b, c, k].sqrt() * noise[b, c, k]
+                errs = []
+                for d in range(D):
+                    if not tg.mask[b, d]:
+                        continue
+                    onehot = torch.nn.functional.one_hot(torch.tensor(c), C).double()
+                    ps, pr = dec(tg.s[b, d], tg.a[b, d], onehot, z)
+                    errs.append(
+                        0.5 * ((0.5 * (ps - tg.s_next[b, d])) ** 2).sum() + 0.5 * (0.5 * (pr - tg.r[b, d])) ** 2
+                    )
+                dec_loss = sum(errs) / len(errs)
+                kl = gaussian_kl(post.means[b, c, k], post.vars[b, c, k], pm[c, k], pv[c, k])
+                total = total + post.probs[b, c, k] * (dec_loss + 0.3 * kl)
+        p = post.probs[b].flatten()
+        total = total + 0.7 * (p * p.log()).sum() + 0.7 * np.log(C * K)
+    assert torch.allclose(loss, total / B, atol=1e-10)
+    assert categorical_kl_to_uniform(torch.full((1, 2, 4), 1 / 8, dtype=torch.float64)).abs().item() < 1e-12
+
+
+def small_agent(**overrides):
+    cfg = ExperimentConfig()
+    apply_overrides(
+        cfg,
+        {
+            "encoder.hidden": 8,
+            "encoder.decoder_hidden": 8,
+            "sac.hidden": 16,
+            "encoder.batch_size": 16,
+            "sac.batch_size": 16,
+            **overrides,
+        },
+    )
+    return StableAgent(cfg, Toy1D().symmetry), cfg
+
+
+def filled_replay(agent, episodes=4, horizon=20):
+    from stable_metarl.replay import EpisodicReplay
+
+    rb = EpisodicReplay(10, horizon, 1, 1, agent.task_rep.dim)
+    torch.manual_seed(0)
+    rb.add(
+        torch.randn(episodes, horizon, 1),
+        torch.rand(episodes, horizon, 1) * 2 - 1,
+        -torch.rand(episodes, horizon),
+        torch.randn(episodes, horizon, 1),
+        torch.arange(episodes),
+        torch.randn(episodes, horizon + 1, agent.task_rep.dim),
+    )
+    return rb
+
+
+def test_gradients_reach_encoder_only_from_elbo():
+    agent, _ = small_agent()
+    rb = filled_replay(agent)
+    inference = list(agent.encoder.parameters()) + list(agent.decoder.parameters())
+    before = [p.detach().clone() for p in inference]
+    policy_before = [p.detach().clone() for p in agent.sac.policy.parameters()]
+    agent.sac.update(agent.sac_batch(rb))  # SAC step on buffer encodings
+    agent.cfg.train.relabel = "batch"  # encodings computed by the encoder on the fly: still no gradient to it
+    agent.sac.update(agent.sac_batch(rb))
+    assert any(not torch.equal(a, b) for a, b in zip(policy_before, agent.sac.policy.parameters(), strict=True))
+    assert all(torch.equal(a, b) for a, b in zip(before, inference, strict=True))
+    assert all(p.grad is None for p in inference)
+    agent.elbo_step(rb)
+    assert any(not torch.equal(a, b) for a, b in zip(before, agent.encoder.parameters(), strict=False))
+    assert all(p.grad is not None for p in agent.encoder.parameters() if p.requires_grad)
+    assert all(p.grad is not None for p in agent.decoder.parameters())
+
+
+def test_trivial_group_agent_is_plain():
+    agent, _ = small_agent(**{"env.group": "trivial"})
+    assert agent.spaces.group.order == 1
+    eq, _ = small_agent()
+    n_plain = sum(p.numel() for p in agent.sac.critic.parameters())
+    n_eq = sum(p.numel() for p in eq.sac.critic.parameters())
+    assert n_eq < n_plain  # equivariant weights are shared across the group

@@ -1,0 +1,111 @@
+"""SAC losses on hand-made batches (the loss is a testable unit)."""
+
+import copy
+import math
+
+import torch
+
+from stable_metarl.envs import Toy1D
+from stable_metarl.inference import build_spaces
+from stable_metarl.sac import EnsembleCritic, Policy, SACBatch, SACTrainer, critic_target, polyak_update
+from stable_metarl.symmetry import direct_sum
+
+
+def parts(seed=0):
+    torch.manual_seed(seed)
+    sp = build_spaces(Toy1D().symmetry, latent_dim=1, num_clusters=2, num_channels=1, equivariant=True)
+    enc = direct_sum(sp.channels, sp.latent)
+    pol, q = Policy(sp, enc, 16, 2), EnsembleCritic(sp, enc, 16, 2)
+    B = 32
+    batch = SACBatch(
+        torch.randn(B, 1),
+        torch.rand(B, 1) * 2 - 1,
+        -torch.rand(B) * 5,
+        torch.randn(B, 1),
+        (torch.rand(B) < 0.3).float(),
+        torch.randn(B, 2),
+        torch.randn(B, 2),
+    )
+    return sp, pol, q, batch
+
+
+def test_critic_target_formula():
+    sp, pol, q, batch = parts()
+    target_q = copy.deepcopy(q)
+    alpha = torch.tensor(0.2)
+    torch.manual_seed(5)
+    y = critic_target(batch, pol, target_q, alpha, 0.9, 0.5)
+    torch.manual_seed(5)
+    with torch.no_grad():
+        a2, logp2 = pol(batch.next_obs, batch.next_enc)
+        qs = target_q(batch.next_obs, a2, batch.next_enc)
+        manual = 0.5 * batch.rew + 0.9 * (1 - batch.done) * (torch.minimum(qs[0], qs[1]) - 0.2 * logp2)
+    assert torch.allclose(y, manual)
+
+
+def test_ensemble_equals_two_separate_critics():
+    sp, pol, q, batch = parts()
+    # member i of the ensemble is the same network as a single-member critic with its weights
+    for i in range(2):
+        single = EnsembleCritic(sp, direct_sum(sp.channels, sp.latent), 16, 2, members=1)
+        state = {k: v[i : i + 1] for k, v in q.state_dict().items()}
+        single.load_state_dict(state)
+        assert torch.allclose(
+            single(batch.obs, batch.act, batch.enc)[0], q(batch.obs, batch.act, batch.enc)[i], atol=1e-6
+        )
+
+
+def test_polyak_update_exact():
+    _, _, q, _ = parts()
+    tgt = copy.deepcopy(q)
+    with torch.no_grad():
+        for p in tgt.parameters():
+            p.normal_()
+    before = [p.clone() for p in tgt.parameters()]
+    polyak_update(q, tgt, 0.25)
+    for b, p, t in zip(before, q.parameters(), tgt.parameters(), strict=True):
+        assert torch.allclose(t, 0.25 * p + 0.75 * b, atol=1e-7)
+
+
+def test_temperature_moves_toward_target_entropy():
+    sp, pol, q, batch = parts()
+    for target_factor, direction in ((5.0, -1), (-5.0, +1)):
+        # target entropy -5: far below the policy's entropy -> alpha falls; +5 -> alpha rises
+        tr = SACTrainer(
+            copy.deepcopy(pol),
+            copy.deepcopy(q),
+            action_dim=1,
+            lr=1e-2,
+            gamma=0.99,
+            tau=0.005,
+            reward_scale=1.0,
+            target_entropy_factor=target_factor,
+            init_alpha=0.5,
+            learn_alpha=True,
+        )
+        for _ in range(10):
+            tr.update(batch)
+        assert (tr.alpha.item() - 0.5) * direction > 0
+        assert math.isclose(tr.target_entropy, -target_factor)
+
+
+def test_update_changes_networks_and_target_lags():
+    sp, pol, q, batch = parts()
+    tr = SACTrainer(
+        pol,
+        q,
+        action_dim=1,
+        lr=1e-3,
+        gamma=0.99,
+        tau=0.005,
+        reward_scale=1.0,
+        target_entropy_factor=1.0,
+        init_alpha=0.2,
+        learn_alpha=True,
+    )
+    p0 = [p.clone() for p in pol.parameters()]
+    t0 = [p.clone() for p in tr.target_critic.parameters()]
+    tr.update(batch)
+    assert any(not torch.equal(a, b) for a, b in zip(p0, pol.parameters(), strict=True))
+    moved = max((a - b).abs().max().item() for a, b in zip(t0, tr.target_critic.parameters(), strict=True))
+    assert 0 < moved < 1e-3

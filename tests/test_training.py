@@ -1,0 +1,127 @@
+"""End-to-end behaviour of the trainer on tiny budgets: resume, NaN handling, config errors."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from stable_metarl.algorithms.stable import Experiment, TrainingDiverged, train
+from stable_metarl.cli import main
+from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides
+
+TINY = {
+    "encoder.hidden": 8,
+    "encoder.decoder_hidden": 8,
+    "encoder.batch_size": 32,
+    "sac.hidden": 16,
+    "sac.batch_size": 32,
+    "train.epochs": 4,
+    "train.tasks_per_epoch": 4,
+    "train.recon_steps": 3,
+    "train.policy_steps": 5,
+    "train.eval_interval": 1,
+    "train.initial_epochs": 1,
+    "env.num_train_tasks": 8,
+    "env.num_test_tasks": 3,
+    "env.num_ood_tasks": 3,
+}
+
+
+def tiny_cfg(**extra):
+    return apply_overrides(ExperimentConfig(), {**TINY, **extra})
+
+
+def read_metrics(run_dir):
+    rows = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in r.items() if not k.endswith("_s")} for r in rows]  # timings differ
+
+
+def test_resume_matches_uninterrupted_run(tmp_path):
+    full = train(tiny_cfg(), tmp_path / "full", progress=False)
+    train(tiny_cfg(), tmp_path / "cut", progress=False, stop_after_epochs=2)  # "killed" after epoch 2
+    assert len(read_metrics(tmp_path / "cut")) == 2
+    train(None, tmp_path / "cut", resume=True, progress=False)
+    assert read_metrics(tmp_path / "cut") == read_metrics(tmp_path / "full")
+    assert full.summary["epochs"] == 4
+    for name in ("config.yaml", "summary.json", "summary.md", "checkpoints/last.pt"):
+        assert (tmp_path / "full" / name).exists()
+    assert list((tmp_path / "full" / "tb").iterdir())
+
+
+def test_nan_stops_with_message_and_keeps_checkpoint(tmp_path, monkeypatch):
+    run = tmp_path / "nan"
+    train(tiny_cfg(**{"train.epochs": 2}), run, progress=False)
+    ckpt = run / "checkpoints" / "last.pt"
+    before = ckpt.read_bytes()
+    from stable_metarl.sac import losses
+
+    real = losses.critic_loss
+
+    def poisoned(batch, critic, target):
+        loss, stats = real(batch, critic, target)
+        return loss * float("nan"), stats
+
+    monkeypatch.setattr("stable_metarl.sac.trainer.critic_loss", poisoned)
+    cfg_path = run / "config.yaml"
+    cfg_path.write_text(cfg_path.read_text().replace("epochs: 2", "epochs: 3"))
+    with pytest.raises(
+        TrainingDiverged,
+        match=r"loss 'sac/critic_loss' is not finite .* in epoch 3; the last good checkpoint \(epoch 2\)",
+    ):
+        train(None, run, resume=True, progress=False)
+    assert ckpt.read_bytes() == before
+    state = torch.load(ckpt, weights_only=True)
+    assert state["counters"]["epoch"] == 2
+
+
+def test_bad_config_gives_one_line_error(capsys):
+    with pytest.raises(ConfigError, match=r"unknown config key 'sac.hiddn'"):
+        apply_overrides(ExperimentConfig(), {"sac.hiddn": 3})
+    with pytest.raises(ConfigError, match=r"sac.hidden='wide': expected an integer"):
+        apply_overrides(ExperimentConfig(), {"sac.hidden": "wide"})
+    with pytest.raises(ConfigError, match=r"train.relabel='sometimes': expected one of"):
+        apply_overrides(ExperimentConfig(), {"train.relabel": "sometimes"}).validate()
+    with pytest.raises(ConfigError, match="symmetry_breaking"):
+        Experiment(tiny_cfg(**{"train.policy_input": "belief"}))
+    assert main(["train", "--preset", "toy1d", "sac.gamma=2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "sac.gamma=2" in err
+
+
+@pytest.mark.parametrize("group", ["declared", "trivial"])
+def test_agent_leaves_origin_in_train_and_ood_tasks(group):
+    """At x=0 with an empty context an exactly equivariant deterministic policy outputs 0 (SPEC §4);
+    sampling the latent breaks the symmetry, so the agent moves in train and OOD tasks alike."""
+    from stable_metarl.eval.evaluator import evaluate
+
+    exp = Experiment(tiny_cfg(**{"env.group": group}))
+    splits = {"train": exp.train_tasks[:4], **exp.eval_tasks}
+    _, rollouts = evaluate(exp.agent, exp.env, splits, stochastic_first_action=False)
+    for split in ("train", "test", "ood"):
+        x = rollouts[split].next_obs[:, :20, 0].abs().amax(1)
+        assert torch.all(x > 1e-3), (split, x)
+    # the fixed point itself: the deterministic policy with a mirror-symmetric *belief* stays at 0
+    if group == "declared":
+        exp2 = Experiment(tiny_cfg(**{"train.policy_input": "belief", "train.symmetry_breaking": "none"}))
+        _, ro = exp2.evaluate()
+        assert torch.allclose(ro["test"].next_obs, torch.zeros_like(ro["test"].next_obs), atol=1e-6)
+        exp3 = Experiment(
+            tiny_cfg(**{"train.policy_input": "belief", "train.symmetry_breaking": "stochastic_first_action"})
+        )
+        _, ro = exp3.evaluate()
+        assert torch.all(ro["ood"].next_obs[:, 0, 0].abs() > 0)
+
+
+def test_checkpoint_round_trip_acts_identically(tmp_path):
+    run = tmp_path / "rt"
+    train(tiny_cfg(**{"train.epochs": 2}), run, progress=False)
+    from stable_metarl.algorithms.stable import load_experiment
+
+    a, b = load_experiment(run), load_experiment(run)
+    torch.manual_seed(0)
+    ra, _ = a.evaluate()
+    torch.manual_seed(0)
+    rb, _ = b.evaluate()
+    assert ra == rb
+    assert np.isfinite(ra["test"]["return"])
