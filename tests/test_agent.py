@@ -237,7 +237,7 @@ def small_agent(**overrides):
 def filled_replay(agent, episodes=4, horizon=20):
     from stable_metarl.replay import EpisodicReplay
 
-    rb = EpisodicReplay(10, horizon, 1, 1, agent.task_rep.dim)
+    rb = EpisodicReplay(10, horizon, 1, 1, agent.task_rep.dim, agent.task_rep.noise_dim)
     torch.manual_seed(0)
     rb.add(
         torch.randn(episodes, horizon, 1),
@@ -246,6 +246,7 @@ def filled_replay(agent, episodes=4, horizon=20):
         torch.randn(episodes, horizon, 1),
         torch.arange(episodes),
         torch.randn(episodes, horizon + 1, agent.task_rep.dim),
+        agent.task_rep.sample_noise(episodes),
     )
     return rb
 

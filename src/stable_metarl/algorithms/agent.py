@@ -71,9 +71,10 @@ class StableAgent(nn.Module):
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
-    def encode(self, windows: torch.Tensor) -> torch.Tensor:
-        """Context windows (B, T, D_tr) -> detached task encoding (B, E)."""
-        return self.task_rep(self.encoder(windows))
+    def encode(self, windows: torch.Tensor, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """Context windows (B, T, D_tr) -> detached task encoding (B, E); ``noise`` (B, noise_dim)
+        is the episode's latent-sampling noise."""
+        return self.task_rep(self.encoder(windows), noise)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, enc: torch.Tensor, *, deterministic: bool) -> torch.Tensor:
@@ -128,7 +129,8 @@ class StableAgent(nn.Module):
         ends = torch.arange(H + 1).repeat(replay.size)
         out = torch.empty(rows.shape[0], replay.enc_dim)
         for i in range(0, rows.shape[0], chunk):
-            out[i : i + chunk] = self.encode(replay.windows(rows[i : i + chunk], ends[i : i + chunk], T))
+            r = rows[i : i + chunk]
+            out[i : i + chunk] = self.encode(replay.windows(r, ends[i : i + chunk], T), replay.noise[r])
         replay.enc[: replay.size] = out.reshape(replay.size, H + 1, -1)
         self.encoder.train()
 
@@ -138,7 +140,8 @@ class StableAgent(nn.Module):
             enc, next_enc = replay.enc[rows, times], replay.enc[rows, times + 1]
         else:  # TIGR: encode this batch's windows on the fly
             T = self.cfg.encoder.window
-            both = self.encode(torch.cat([replay.windows(rows, times, T), replay.windows(rows, times + 1, T)]))
+            windows = torch.cat([replay.windows(rows, times, T), replay.windows(rows, times + 1, T)])
+            both = self.encode(windows, replay.noise[rows].repeat(2, 1))
             enc, next_enc = both.chunk(2)
         return SACBatch(
             replay.obs[rows, times],

@@ -22,6 +22,7 @@ class Rollout:
     posterior_means: torch.Tensor  # (B, H+1, n): mean of the most likely component (for plots)
     posterior_probs: torch.Tensor  # (B, H+1, C*K)
     task_index: np.ndarray  # (B, H) active task of non-stationary schedules
+    noise: torch.Tensor  # (B, noise_dim) the episode's latent-sampling noise
 
     @property
     def returns(self) -> torch.Tensor:
@@ -47,9 +48,10 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
     probs = torch.zeros(B, H + 1, agent.spaces.num_channels * agent.spaces.num_clusters)
     task_index = np.zeros((B, H), dtype=np.int64)
     agent.eval()
+    noise = agent.task_rep.sample_noise(B)
     for t in range(H + 1):
         post = agent.encoder(context)
-        enc = agent.task_rep(post)
+        enc = agent.task_rep(post, noise)
         flat_p = post.probs.reshape(B, -1)
         best = flat_p.argmax(-1)
         encs[:, t], probs[:, t] = enc, flat_p
@@ -69,4 +71,4 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
         context = torch.cat([context[:, 1:], step[:, None]], dim=1)
         obs = next_obs
     agent.train()
-    return Rollout(out_obs, out_act, out_rew, out_next, encs, means, probs, task_index)
+    return Rollout(out_obs, out_act, out_rew, out_next, encs, means, probs, task_index, noise)

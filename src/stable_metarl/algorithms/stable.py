@@ -79,6 +79,7 @@ class Experiment:
             obs_dim,
             self.agent.spaces.action.dim,
             self.agent.task_rep.dim,
+            self.agent.task_rep.noise_dim,
         )
         self.epoch = 0
         self.env_steps = 0
@@ -94,7 +95,7 @@ class Experiment:
         )
         tasks = [self.train_tasks[i] for i in pick]
         ro = rollout(self.agent, self.collector_env, tasks, deterministic=False, stochastic_first_action=False)
-        self.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc)
+        self.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
         self.env_steps += ro.rew.numel()
         times["collect_s"] = time.perf_counter() - t0
         stats: dict[str, float] = {"train/return": float(ro.returns.mean())}

@@ -50,18 +50,33 @@ class TaskRepresentation:
     def dim(self) -> int:
         return self.rep.dim
 
+    @property
+    def noise_dim(self) -> int:
+        """Gumbel noise over the C*K components plus a standard normal for z."""
+        return self.spaces.num_channels * self.spaces.num_clusters + self.spaces.latent.dim
+
+    def sample_noise(self, batch: int) -> torch.Tensor:
+        """Noise for ``sample`` mode, drawn once per episode (posterior sampling, as in PEARL):
+        a fresh sample at every step would dither between mirror-image hypotheses and never commit
+        to a direction, so the symmetric belief would never be resolved."""
+        ck = self.spaces.num_channels * self.spaces.num_clusters
+        gumbel = -torch.log(-torch.log(torch.rand(batch, ck).clamp(1e-20, 1.0)))
+        return torch.cat([gumbel, torch.randn(batch, self.spaces.latent.dim)], dim=-1)
+
     @torch.no_grad()
-    def __call__(self, post: Posterior, noise: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
-        """Posterior over a batch B -> encoding (B, dim). ``noise`` = (gumbel (B, C*K), eps (B, n))
-        fixes the sample of the ``sample`` mode (for tests)."""
+    def __call__(self, post: Posterior, noise: torch.Tensor | tuple | None = None) -> torch.Tensor:
+        """Posterior over a batch B -> encoding (B, dim). ``noise`` (B, noise_dim), or the pair
+        (gumbel (B, C*K), eps (B, n)), fixes the sample of the ``sample`` mode."""
         B, C, K, n = post.means.shape
         if self.mode == "sample":
             flat = post.probs.reshape(B, C * K)
             if noise is None:
                 gumbel = -torch.log(-torch.log(torch.rand_like(flat).clamp(1e-20, 1.0)))
                 eps = torch.randn(B, n, dtype=post.means.dtype, device=post.means.device)
-            else:
+            elif isinstance(noise, tuple):
                 gumbel, eps = noise
+            else:
+                gumbel, eps = noise[:, : C * K].to(flat), noise[:, C * K :].to(flat)
             idx = torch.argmax(torch.log(flat.clamp_min(1e-30)) + gumbel, dim=-1)  # Gumbel-max sample of (c, k)
             mean = post.means.reshape(B, C * K, n)[torch.arange(B), idx]
             var = post.vars.reshape(B, C * K, n)[torch.arange(B), idx]

@@ -12,7 +12,9 @@ import torch
 
 
 class EpisodicReplay:
-    def __init__(self, capacity: int, horizon: int, obs_dim: int, act_dim: int, enc_dim: int) -> None:
+    def __init__(
+        self, capacity: int, horizon: int, obs_dim: int, act_dim: int, enc_dim: int, noise_dim: int = 0
+    ) -> None:
         self.capacity, self.horizon = int(capacity), int(horizon)
         self.obs_dim, self.act_dim, self.enc_dim = obs_dim, act_dim, enc_dim
         E, H = self.capacity, self.horizon
@@ -22,6 +24,7 @@ class EpisodicReplay:
         self.next_obs = torch.zeros(E, H, obs_dim)
         self.task_id = torch.zeros(E, dtype=torch.long)
         self.enc = torch.zeros(E, H + 1, enc_dim)
+        self.noise = torch.zeros(E, noise_dim)  # the episode's latent-sampling noise, reused when relabeling
         self.size = 0
         self.cursor = 0
 
@@ -29,12 +32,14 @@ class EpisodicReplay:
     def transition_dim(self) -> int:
         return 2 * self.obs_dim + self.act_dim + 2
 
-    def add(self, obs, act, rew, next_obs, task_id, enc) -> torch.Tensor:
+    def add(self, obs, act, rew, next_obs, task_id, enc, noise=None) -> torch.Tensor:
         """Add B episodes (B, H, .); returns their row indices."""
         B = obs.shape[0]
         rows = (self.cursor + torch.arange(B)) % self.capacity
         self.obs[rows], self.act[rows], self.rew[rows] = obs, act, rew
         self.next_obs[rows], self.task_id[rows], self.enc[rows] = next_obs, task_id, enc
+        if noise is not None:
+            self.noise[rows] = noise
         self.cursor = int((self.cursor + B) % self.capacity)
         self.size = min(self.size + B, self.capacity)
         return rows
@@ -66,12 +71,12 @@ class EpisodicReplay:
         return rows, times
 
     def state_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("obs", "act", "rew", "next_obs", "task_id", "enc")} | {
+        return {k: getattr(self, k) for k in ("obs", "act", "rew", "next_obs", "task_id", "enc", "noise")} | {
             "size": self.size,
             "cursor": self.cursor,
         }
 
     def load_state_dict(self, state: dict) -> None:
-        for k in ("obs", "act", "rew", "next_obs", "task_id", "enc"):
+        for k in ("obs", "act", "rew", "next_obs", "task_id", "enc", "noise"):
             getattr(self, k).copy_(state[k])
         self.size, self.cursor = int(state["size"]), int(state["cursor"])
