@@ -1,0 +1,96 @@
+"""Batched Toy1D steps/s against Gymnasium's SyncVectorEnv of the same env, in the same run.
+
+Writes benchmarks/results/envs.json and prints a table (median of --repeats).
+
+    python benchmarks/bench_envs.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import stable_metarl  # noqa: F401  (registers the envs)
+from stable_metarl.envs import Toy1D
+
+RESULTS = Path(__file__).parent / "results" / "envs.json"
+
+
+def batched_rate(B: int, steps: int) -> float:
+    env = Toy1D()
+    b = env.batched(B)
+    b.set_tasks(env.sample_tasks(B, "train", 0))
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, B, 1))
+    b.reset()
+    t = time.perf_counter()
+    for i in range(steps):
+        b.step(actions[i])
+        if b.t >= b.horizon:
+            b.reset()
+    return B * steps / (time.perf_counter() - t)
+
+
+def sync_vector_rate(B: int, steps: int) -> float:
+    tasks = Toy1D().sample_tasks(B, "train", 0)
+
+    def factory(task):
+        def make():
+            e = Toy1D()
+            e.set_task(task)
+            return e
+
+        return make
+
+    venv = gym.vector.SyncVectorEnv([factory(t) for t in tasks])
+    venv.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, B, 1))
+    t = time.perf_counter()
+    for i in range(steps):
+        venv.step(actions[i])
+    return B * steps / (time.perf_counter() - t)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+    rows = []
+    for B in (1, 100, 1000):
+        steps = max(200, 200_000 // B)
+        sync_steps = max(50, 20_000 // B)
+        ours = [batched_rate(B, steps) for _ in range(args.repeats)]
+        sync = [sync_vector_rate(B, sync_steps) for _ in range(args.repeats)]
+        rows.append(
+            {
+                "num_envs": B,
+                "batched_steps_per_s": statistics.median(ours),
+                "batched_spread": max(ours) - min(ours),
+                "sync_vector_steps_per_s": statistics.median(sync),
+                "sync_spread": max(sync) - min(sync),
+                "ratio": statistics.median(ours) / statistics.median(sync),
+            }
+        )
+    out = {"repeats": args.repeats, "cpu_count": os.cpu_count(), "rows": rows}
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    tmp = RESULTS.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out, indent=2))
+    os.replace(tmp, RESULTS)
+    print("| B | batched steps/s | SyncVectorEnv steps/s | ratio |")
+    print("|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['num_envs']} | {r['batched_steps_per_s']:,.0f} | {r['sync_vector_steps_per_s']:,.0f} | {r['ratio']:.1f} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
