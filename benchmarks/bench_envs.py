@@ -86,9 +86,8 @@ def main(argv=None) -> int:
     print("| B | batched steps/s | SyncVectorEnv steps/s | ratio |")
     print("|---|---|---|---|")
     for r in rows:
-        print(
-            f"| {r['num_envs']} | {r['batched_steps_per_s']:,.0f} | {r['sync_vector_steps_per_s']:,.0f} | {r['ratio']:.1f} |"
-        )
+        ours, sync = r["batched_steps_per_s"], r["sync_vector_steps_per_s"]
+        print(f"| {r['num_envs']} | {ours:,.0f} | {sync:,.0f} | {r['ratio']:.1f} |")
     return 0
 
 
