@@ -8,14 +8,16 @@ from gymnasium.utils.env_checker import check_env
 import stable_metarl  # noqa: F401  (registers the ids)
 from stable_metarl.envs import ENV_IDS, NonStationaryEnv, Task, Toy1D, Toy1DMulti, Toy2D, check_symmetry, make_env
 
+TOY = [n for n in ENV_IDS if not n.startswith(("cheetah", "ant"))]
 
-@pytest.mark.parametrize("name", ENV_IDS)
+
+@pytest.mark.parametrize("name", TOY)
 def test_check_env_passes(name):
     env = gym.make(ENV_IDS[name]).unwrapped
     check_env(env, skip_render_check=True)
 
 
-@pytest.mark.parametrize("name", ENV_IDS)
+@pytest.mark.parametrize("name", TOY)
 def test_symmetry_conformance_exact(name):
     env = make_env(name)
     report = check_symmetry(env, num_tasks=4, num_states=6)
@@ -161,3 +163,53 @@ def test_nonstationary_time_and_position_modes():
     pos.reset(options={"task": sched})
     changes = [pos.step(np.array([1.0]))[4]["task_index"] for _ in range(25)]
     assert changes[9] == 0 and changes[10] == 1 and changes[20] == 2  # every ~2 units = 10 steps
+
+
+MUJOCO = ["cheetah-vel", "cheetah-dir", "cheetah-multi", "ant-goal"]
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("name", MUJOCO)
+def test_mujoco_envs_check_env_and_conformance(name):
+    env = make_env(name)
+    check_env(env, skip_render_check=True)
+    report = check_symmetry(env, num_tasks=3, num_states=5, warmup_steps=30)
+    assert report.ok(1e-6), report
+    assert env.symmetry.group.order == (4 if name == "ant-goal" else 1)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_ant_symmetry_negative_control_and_ood_split():
+    from stable_metarl.envs.mujoco_tasks import AntGoal
+
+    class WorldOnly(AntGoal):  # rotates the torso but forgets to permute the legs
+        @property
+        def symmetry(self):
+            sym = AntGoal.symmetry.fget(self)
+            L = sym.state_rep.matrices[1].copy()
+            L[12:20, 12:20] = np.eye(8)
+            L[26:34, 26:34] = np.eye(8)
+            from stable_metarl.symmetry import Representation
+
+            rep = Representation.from_generators(sym.group, [L])
+            return type(sym)(sym.group, rep, sym.action_rep, sym.act_on_task)
+
+    assert not check_symmetry(WorldOnly(), num_tasks=2, num_states=3).ok(1e-3)
+    env = AntGoal()
+    ang = [np.mod(np.arctan2(t.target[1], t.target[0]), 2 * np.pi) for t in env.sample_tasks(100, "ood", 0)]
+    assert min(ang) >= np.pi / 2
+    with pytest.raises(ValueError, match="within radius 3"):
+        env.set_task(Task(0, np.array([3.0, 3.0])))
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_cheetah_multi_families_and_looped_batch():
+    env = make_env("cheetah-multi")
+    tasks = env.sample_tasks(64, "train", 0)
+    assert {t.family for t in tasks} == set(range(8))
+    batch = env.batched(3)
+    batch.set_tasks(tasks[:3])
+    obs = batch.reset()
+    assert obs.shape == (3, 18)
+    obs, rew, trunc = batch.step(np.zeros((3, 6)))
+    assert rew.shape == (3,) and not trunc

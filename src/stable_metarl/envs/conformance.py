@@ -2,7 +2,7 @@
 
 For random reachable states s, random actions a, random tasks and every group element g:
 stepping (L_g s, K_g a) in task g.task must give L_g s' and the same reward. The env needs
-``get_state()``/``set_state(state)`` over its observation vector, ``set_task`` and
+``get_sim_state()``/``set_sim_state(state)`` over its observation vector, ``set_task`` and
 ``sample_tasks``, and a ``symmetry`` (EnvSymmetry).
 """
 
@@ -38,17 +38,17 @@ def check_symmetry(
         for _ in range(num_states):
             for _ in range(int(rng.integers(0, warmup_steps + 1))):
                 env.step(rng.uniform(low, high))
-            s = env.get_state()
+            s = env.get_sim_state()
             a = rng.uniform(low, high)
-            env.set_state(s)
+            env.set_sim_state(s)
             s1, r1, *_ = env.step(a)
             for g in range(sym.group.order):
                 env.set_task(sym.act_on_task(g, task))
-                env.set_state(sym.state_rep.matrices[g] @ s)
+                env.set_sim_state(sym.state_rep.matrices[g] @ s)
                 s2, r2, *_ = env.step(sym.action_rep.matrices[g] @ a)
                 worst_s = max(worst_s, float(np.max(np.abs(s2 - sym.state_rep.matrices[g] @ s1))))
                 worst_r = max(worst_r, abs(float(r2) - float(r1)))
                 checks += 1
             env.set_task(task)
-            env.set_state(s1)
+            env.set_sim_state(s1)
     return ConformanceReport(worst_s, worst_r, checks)

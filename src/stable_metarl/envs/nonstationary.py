@@ -69,11 +69,11 @@ class NonStationaryEnv(gym.Env):
         self._schedule = task
         self.base.set_task(task.tasks[0])
 
-    def get_state(self) -> np.ndarray:
-        return self.base.get_state()
+    def get_sim_state(self) -> np.ndarray:
+        return self.base.get_sim_state()
 
-    def set_state(self, state: np.ndarray) -> None:
-        self.base.set_state(state)
+    def set_sim_state(self, state: np.ndarray) -> None:
+        self.base.set_sim_state(state)
 
     def validate_task(self, task: TaskSchedule) -> None:
         for t in task.tasks:

@@ -12,6 +12,15 @@ def _toy1d_nonstationary(**kwargs):
     return NonStationaryEnv(Toy1D(), **kwargs)
 
 
+def _mujoco(name):
+    def factory(**kwargs):
+        from stable_metarl.envs import mujoco_tasks  # imports MuJoCo only when asked for
+
+        return getattr(mujoco_tasks, name)(**kwargs)
+
+    return factory
+
+
 #: short name -> (Gymnasium id, factory)
 _FACTORIES = {
     "toy1d": ("stable_metarl/Toy1D-v0", Toy1D),
@@ -19,6 +28,10 @@ _FACTORIES = {
     "toy2d-d4": ("stable_metarl/Toy2D-D4-v0", lambda **kw: Toy2D("D4", **kw)),
     "toy1d-multi": ("stable_metarl/Toy1DMulti-v0", Toy1DMulti),
     "toy1d-nonstationary": ("stable_metarl/Toy1DNonStationary-v0", _toy1d_nonstationary),
+    "cheetah-vel": ("stable_metarl/CheetahVel-v0", _mujoco("CheetahVel")),
+    "cheetah-dir": ("stable_metarl/CheetahDir-v0", _mujoco("CheetahDir")),
+    "cheetah-multi": ("stable_metarl/CheetahMulti-v0", _mujoco("CheetahMulti")),
+    "ant-goal": ("stable_metarl/AntGoal-v0", _mujoco("AntGoal")),
 }
 ENV_IDS = {name: gid for name, (gid, _) in _FACTORIES.items()}
 

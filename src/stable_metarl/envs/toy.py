@@ -103,10 +103,10 @@ class ToyMetaEnv(gym.Env):
         self._t += 1
         return self._x.copy(), float(reward), False, self._t >= self.horizon, {"task": self._task}
 
-    def get_state(self) -> np.ndarray:
+    def get_sim_state(self) -> np.ndarray:
         return self._x.copy()
 
-    def set_state(self, state: np.ndarray) -> None:
+    def set_sim_state(self, state: np.ndarray) -> None:
         self._x = np.asarray(state, dtype=np.float64).reshape(self.dim).copy()
 
     # ------------------------------------------------------------------ reference returns

@@ -1,0 +1,304 @@
+"""MuJoCo meta-tasks on Gymnasium v5 models (SPEC §3): cheetah-vel, cheetah-dir, the eight-family
+half-cheetah, and ant-goal with its C4 symmetry.
+
+All episodes last ``horizon`` steps and never terminate. Observations are the full simulator
+state so that ``set_sim_state`` can restore it (needed by the symmetry conformance check).
+
+Ant-goal observation: Ant-v5's default observation carries the torso orientation as a
+quaternion, and a 90° rotation about z acts on quaternions by q -> q_r * q with q_r^4 = -1: that
+is a representation of C8, not of C4 (the double cover). The observation here carries the torso
+rotation *matrix* instead (R -> R_z R R_z^T, a representation of C4), plus x, y (excluded by default in
+Ant-v5, but goals live there) and no contact forces (their frame handling would need more care).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.mujoco.ant_v5 import AntEnv
+from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
+
+from stable_metarl.envs.task import EnvSymmetry, Task, split_rng
+from stable_metarl.symmetry import Representation, cyclic, trivial_group
+
+CTRL_COST = 0.05
+
+
+def _trivial_symmetry(state_dim: int, action_dim: int) -> EnvSymmetry:
+    g = trivial_group()
+    t = Representation.trivial(g)
+    return EnvSymmetry(g, t.copies(state_dim), t.copies(action_dim), lambda _, task: task)
+
+
+class _MetaMujoco:
+    """Shared task plumbing: a horizon, set_task with validation, full-state get/set."""
+
+    horizon: int
+    _task: Task
+
+    def _init_meta(self, horizon: int) -> None:
+        self.horizon = int(horizon)
+        self._t = 0
+        self._task = self.sample_tasks(1, "train", 0)[0]
+
+    def set_task(self, task: Task) -> None:
+        self.validate_task(task)
+        self._task = task
+
+    @property
+    def task(self) -> Task:
+        return self._task
+
+    def _check_action(self, action) -> np.ndarray:
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
+        return action
+
+    def batched(self, num_envs: int):
+        from stable_metarl.envs.looped import LoopedBatchEnv
+
+        return LoopedBatchEnv(type(self), num_envs, horizon=self.horizon)
+
+
+class CheetahMeta(_MetaMujoco, HalfCheetahEnv):
+    """Half-cheetah with x in the observation: obs = qpos (9) + qvel (9)."""
+
+    family_names: tuple[str, ...] = ()
+
+    def __init__(self, horizon: int = 200, **kwargs) -> None:
+        HalfCheetahEnv.__init__(self, exclude_current_positions_from_observation=False, **kwargs)
+        self._init_meta(horizon)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = HalfCheetahEnv.reset(self, seed=seed, options=options)
+        if options and "task" in options:
+            self.set_task(options["task"])
+        self._t = 0
+        return obs, {"task": self._task}
+
+    def reset_model(self):
+        return HalfCheetahEnv.reset_model(self)
+
+    def step(self, action):
+        action = self._check_action(action)
+        x_before = self.data.qpos[0]
+        self.do_simulation(action, self.frame_skip)
+        self._t += 1
+        reward = self._task_reward((self.data.qpos[0] - x_before) / self.dt, action) - CTRL_COST * float(
+            np.sum(action**2)
+        )
+        return self._get_obs(), reward, False, self._t >= self.horizon, {"task": self._task}
+
+    def get_sim_state(self) -> np.ndarray:
+        return np.concatenate([self.data.qpos, self.data.qvel]).copy()
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        nq = self.model.nq
+        self.set_state(np.asarray(state[:nq]), np.asarray(state[nq:]))
+
+    @property
+    def symmetry(self) -> EnvSymmetry:
+        return _trivial_symmetry(self.observation_space.shape[0], self.action_space.shape[0])
+
+    def _task_reward(self, vx: float, action: np.ndarray) -> float:
+        raise NotImplementedError
+
+
+class CheetahVel(CheetahMeta):
+    """Target velocity v in [0, 3] (OOD: (3, 4]); reward -|v_x - v| - 0.05 |a|^2."""
+
+    family_names = ("velocity",)
+
+    def sample_tasks(self, n, split, seed):
+        rng = split_rng(seed, split)
+        v = 3.0 + rng.random(n) if split == "ood" else 3.0 * rng.random(n)
+        return [Task(0, np.array([x]), "velocity") for x in v]
+
+    def validate_task(self, task):
+        if task.family != 0 or np.shape(task.target) != (1,) or not 0.0 <= task.target[0] <= 4.0:
+            raise ValueError(f"cheetah-vel task {task}: expected family 0 and target velocity in [0, 4]")
+
+    def _task_reward(self, vx, action):
+        return -abs(vx - float(self._task.target[0]))
+
+
+class CheetahDir(CheetahMeta):
+    """Run forward (+1) or backward (-1); reward dir * v_x - 0.05 |a|^2. No OOD side exists."""
+
+    family_names = ("direction",)
+
+    def sample_tasks(self, n, split, seed):
+        rng = split_rng(seed, split)
+        return [Task(0, np.array([d]), "direction") for d in rng.choice([-1.0, 1.0], size=n)]
+
+    def validate_task(self, task):
+        if task.family != 0 or np.shape(task.target) != (1,) or task.target[0] not in (-1.0, 1.0):
+            raise ValueError(f"cheetah-dir task {task}: expected family 0 and direction -1 or +1")
+
+    def _task_reward(self, vx, action):
+        return float(self._task.target[0]) * vx
+
+
+# Eight TIGR-style families: (name, quantity, target range); quantity is read from the state.
+CHEETAH_FAMILIES = (
+    ("velocity_forward", "vx", (1.0, 3.0)),
+    ("velocity_backward", "vx", (-3.0, -1.0)),
+    ("goal_front", "x", (5.0, 20.0)),
+    ("goal_back", "x", (-20.0, -5.0)),
+    ("stand_front", "pitch", (-1.2, -0.6)),
+    ("stand_back", "pitch", (0.6, 1.2)),
+    ("jump", "vz_abs", (1.0, 2.5)),
+    ("flip", "pitch_rate", (3.0, 6.0)),
+)
+
+
+class CheetahMulti(CheetahMeta):
+    """Reward -|quantity - target| / |target| - 0.05 |a|^2; the channel c should find the family.
+    OOD targets are the family's range stretched by 25 % beyond its far end."""
+
+    family_names = tuple(f[0] for f in CHEETAH_FAMILIES)
+
+    def sample_tasks(self, n, split, seed):
+        rng = split_rng(seed, split)
+        fams = rng.integers(0, len(CHEETAH_FAMILIES), n)
+        tasks = []
+        for f in fams:
+            lo, hi = CHEETAH_FAMILIES[f][2]
+            if split == "ood":  # beyond the end farther from zero
+                far, span = (hi, hi - lo) if abs(hi) >= abs(lo) else (lo, lo - hi)
+                value = far + 0.25 * span * rng.random()
+            else:
+                value = lo + (hi - lo) * rng.random()
+            tasks.append(Task(int(f), np.array([value]), CHEETAH_FAMILIES[f][0]))
+        return tasks
+
+    def validate_task(self, task):
+        if not 0 <= task.family < len(CHEETAH_FAMILIES) or np.shape(task.target) != (1,):
+            raise ValueError(f"cheetah-multi task {task}: expected family in 0..7 and a target of shape (1,)")
+        lo, hi = CHEETAH_FAMILIES[task.family][2]
+        span = hi - lo
+        if not lo - 0.25 * span - 1e-9 <= task.target[0] <= hi + 0.25 * span + 1e-9:
+            raise ValueError(
+                f"cheetah-multi task target {task.target[0]} is outside the family's range [{lo}, {hi}] (+25 %)"
+            )
+
+    def _task_reward(self, vx, action):
+        name, quantity, _ = CHEETAH_FAMILIES[self._task.family]
+        value = {
+            "vx": vx,
+            "x": self.data.qpos[0],
+            "pitch": self.data.qpos[2],
+            "vz_abs": abs(self.data.qvel[1]),
+            "pitch_rate": self.data.qvel[2],
+        }[quantity]
+        target = float(self._task.target[0])
+        return -abs(value - target) / abs(target)
+
+
+# ------------------------------------------------------------------------------------- ant-goal
+# Legs in body order: 1 front-left (0.2, 0.2), 2 front-right (-0.2, 0.2), 3 back (-0.2, -0.2),
+# 4 right-back (0.2, -0.2). A +90° rotation about z sends leg i to leg i+1. Hip axes are z
+# (unchanged); ankle axes alternate (-1, 1, 0) and (1, 1, 0), and R_z maps leg 1's and leg 3's
+# ankle axis to minus the next leg's, so those ankle angles change sign.
+_ANT_NEXT_LEG = {1: 2, 2: 3, 3: 4, 4: 1}
+_ANT_ANKLE_SIGN = {1: -1.0, 2: 1.0, 3: -1.0, 4: 1.0}
+_ANT_QPOS_HIP = {1: 7, 2: 9, 3: 11, 4: 13}  # ankle = hip + 1
+_ANT_ACT_HIP = {4: 0, 1: 2, 2: 4, 3: 6}  # actuator order: hip_4, ankle_4, hip_1, ankle_1, ...
+
+
+class AntGoal(_MetaMujoco, AntEnv):
+    """Reach a goal in the disc of radius 3; C4 symmetry (90° about z, legs permuted).
+
+    Observation (34): x, y, z, torso rotation matrix (9, row-major), 8 joint angles, world
+    linear velocity (3), local angular velocity (3), 8 joint velocities. Train/test goals lie in
+    the first quadrant, OOD goals in the other three. Reward -||xy - goal|| - 0.05 |a|^2.
+    """
+
+    OBS_DIM = 34
+
+    def __init__(self, horizon: int = 200, **kwargs) -> None:
+        AntEnv.__init__(
+            self,
+            exclude_current_positions_from_observation=False,
+            include_cfrc_ext_in_observation=False,
+            terminate_when_unhealthy=False,
+            **kwargs,
+        )
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.OBS_DIM,), dtype=np.float64)
+        self._init_meta(horizon)
+
+    # tasks
+    def sample_tasks(self, n, split, seed):
+        rng = split_rng(seed, split)
+        r = 3.0 * np.sqrt(1.0 - rng.random(n))
+        if split == "ood":
+            a = np.pi / 2 + 1.5 * np.pi * rng.random(n)
+        else:
+            a = 0.5 * np.pi * rng.random(n)
+        return [Task(0, np.array([ri * np.cos(ai), ri * np.sin(ai)]), "goal") for ri, ai in zip(r, a, strict=True)]
+
+    def validate_task(self, task):
+        if task.family != 0 or np.shape(task.target) != (2,) or np.linalg.norm(task.target) > 3.0 + 1e-9:
+            raise ValueError(f"ant-goal task {task}: expected family 0 and a goal of shape (2,) within radius 3")
+
+    # Gymnasium API
+    def reset(self, *, seed=None, options=None):
+        _, info = AntEnv.reset(self, seed=seed, options=options)
+        if options and "task" in options:
+            self.set_task(options["task"])
+        self._t = 0
+        return self._get_obs(), {"task": self._task}
+
+    def _get_obs(self):
+        return self.get_sim_state()
+
+    def step(self, action):
+        action = self._check_action(action)
+        self.do_simulation(action, self.frame_skip)
+        self._t += 1
+        dist = float(np.linalg.norm(self.data.qpos[:2] - self._task.target))
+        reward = -dist - CTRL_COST * float(np.sum(action**2))
+        return self._get_obs(), reward, False, self._t >= self.horizon, {"task": self._task}
+
+    def get_sim_state(self) -> np.ndarray:
+        qpos, qvel = self.data.qpos, self.data.qvel
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, qpos[3:7])
+        return np.concatenate([qpos[:3], rot, qpos[7:15], qvel]).copy()
+
+    def set_sim_state(self, state: np.ndarray) -> None:
+        state = np.asarray(state, dtype=np.float64)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, state[3:12])
+        qpos = np.concatenate([state[:3], quat, state[12:20]])
+        self.set_state(qpos, state[20:34])
+
+    @property
+    def symmetry(self) -> EnvSymmetry:
+        group = cyclic(4)
+        rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+        L = np.zeros((self.OBS_DIM, self.OBS_DIM))
+        L[0:3, 0:3] = rz  # x, y, z
+        # The body maps onto itself under its own 90° turn S = R_z with legs permuted, so the
+        # rotated ant is (R_z R S^-1, permuted joints): R -> R_z R R_z^T, row-major kron(R_z, R_z).
+        L[3:12, 3:12] = np.kron(rz, rz)
+        joints = np.zeros((8, 8))
+        act = np.zeros((8, 8))
+        for leg, nxt in _ANT_NEXT_LEG.items():
+            sign = _ANT_ANKLE_SIGN[leg]
+            h, hn = _ANT_QPOS_HIP[leg] - 7, _ANT_QPOS_HIP[nxt] - 7
+            joints[hn, h], joints[hn + 1, h + 1] = 1.0, sign
+            a, an = _ANT_ACT_HIP[leg], _ANT_ACT_HIP[nxt]
+            act[an, a], act[an + 1, a + 1] = 1.0, sign
+        L[12:20, 12:20] = joints
+        L[20:23, 20:23] = rz  # world-frame linear velocity
+        L[23:26, 23:26] = rz  # angular velocity in the torso frame, which turns by S = R_z
+        L[26:34, 26:34] = joints
+        state_rep = Representation.from_generators(group, [L], name="ant_state")
+        action_rep = Representation.from_generators(group, [act], name="ant_action")
+        goal_rep = Representation.defining(group)
+        return EnvSymmetry(
+            group, state_rep, action_rep, lambda g, task: Task(task.family, goal_rep.matrices[g] @ task.target, "goal")
+        )
