@@ -125,3 +125,17 @@ def test_checkpoint_round_trip_acts_identically(tmp_path):
     rb, _ = b.evaluate()
     assert ra == rb
     assert np.isfinite(ra["test"]["return"])
+
+
+@pytest.mark.parametrize("context", ["episode", "window"])
+def test_relabeled_encodings_match_those_seen_while_acting(context):
+    """Relabeling must reproduce, step for step, the encoding the collector computed online
+    (same encoder, same per-episode noise): no shift across time or episode boundaries."""
+    from stable_metarl.algorithms.collector import rollout
+
+    exp = Experiment(tiny_cfg(**{"encoder.context": context}))
+    tasks = exp.train_tasks[:4]
+    ro = rollout(exp.agent, exp.collector_env, tasks, deterministic=False, stochastic_first_action=False)
+    exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.arange(4), torch.zeros_like(ro.enc), ro.noise)
+    exp.agent.relabel_buffer(exp.replay)
+    assert torch.allclose(exp.replay.enc[:4], ro.enc, atol=1e-5)

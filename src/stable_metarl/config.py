@@ -32,7 +32,11 @@ class EnvConfig:
 
 @dataclass
 class EncoderConfig:
-    window: int = 8  #: T, number of past transitions the GRU sees (reference STABLE: 8)
+    context: str = "episode"  #: "episode": the GRU reads the whole episode so far (the report's §3.1); "window": the last T transitions (reference code)
+    window: int = 8  #: T for context="window", and the decoded window for decode="window" (reference STABLE: 8)
+    times_per_episode: int = (
+        16  #: context="episode": ELBO windows taken from each sampled episode (one GRU pass serves them all)
+    )
     hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
@@ -97,6 +101,7 @@ class ExperimentConfig:
         choices = {
             "env.group": (self.env.group, ("declared", "trivial")),
             "encoder.decode": (self.encoder.decode, ("last", "window", "episode")),
+            "encoder.context": (self.encoder.context, ("episode", "window")),
             "train.relabel": (self.train.relabel, ("buffer", "batch")),
             "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid")),
             "train.symmetry_breaking": (
@@ -110,6 +115,7 @@ class ExperimentConfig:
                 raise ConfigError(f"{key}={value!r}: expected one of {list(allowed)}")
         positive = {
             "encoder.window": self.encoder.window,
+            "encoder.times_per_episode": self.encoder.times_per_episode,
             "encoder.hidden": self.encoder.hidden,
             "encoder.num_channels": self.encoder.num_channels,
             "encoder.num_clusters": self.encoder.num_clusters,

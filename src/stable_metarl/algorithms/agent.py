@@ -13,6 +13,7 @@ from stable_metarl.envs.task import EnvSymmetry
 from stable_metarl.inference import (
     DecodeTargets,
     MixtureEncoder,
+    Posterior,
     SymmetricPrior,
     TaskRepresentation,
     TransitionDecoder,
@@ -71,12 +72,6 @@ class StableAgent(nn.Module):
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
-    def encode(self, windows: torch.Tensor, noise: torch.Tensor | None = None) -> torch.Tensor:
-        """Context windows (B, T, D_tr) -> detached task encoding (B, E); ``noise`` (B, noise_dim)
-        is the episode's latent-sampling noise."""
-        return self.task_rep(self.encoder(windows), noise)
-
-    @torch.no_grad()
     def act(self, obs: torch.Tensor, enc: torch.Tensor, *, deterministic: bool) -> torch.Tensor:
         action, _ = self.policy(obs, enc, deterministic=deterministic)
         return action
@@ -97,21 +92,42 @@ class StableAgent(nn.Module):
         t = idx.clamp_min(0)
         return DecodeTargets(replay.obs[r, t], replay.act[r, t], replay.rew[r, t], replay.next_obs[r, t], valid)
 
+    def posterior_at(self, replay: EpisodicReplay, rows: torch.Tensor, times: torch.Tensor) -> Posterior:
+        """q(c, k, z | context before step t) for rows (N,) and times (N, M): leading axes (N, M).
+
+        context="window": the last T transitions; context="episode": all transitions since the
+        episode start, one GRU pass per row serving all M times.
+        """
+        N, M = times.shape
+        if self.cfg.encoder.context == "window":
+            windows = replay.windows(rows.repeat_interleave(M), times.reshape(-1), self.cfg.encoder.window)
+            post = self.encoder(windows)
+            C, K, n = post.means.shape[-3:]
+            return Posterior(
+                post.probs.reshape(N, M, C, K), post.means.reshape(N, M, C, K, n), post.vars.reshape(N, M, C, K, n)
+            )
+        length = max(int(times.max()), 1)
+        steps = torch.arange(length)[None].expand(N, length)
+        sequences = replay.transitions(rows[:, None].expand(N, length), steps)
+        return self.encoder.heads(self.encoder.states_at(sequences, times))
+
     def elbo_step(self, replay: EpisodicReplay) -> dict[str, float]:
-        n = self.cfg.encoder.batch_size
-        rows, times = replay.sample_index(n)
-        windows = replay.windows(rows, times + 1, self.cfg.encoder.window)
-        posterior = self.encoder(windows)
+        enc = self.cfg.encoder
+        per_episode = 1 if enc.context == "window" else enc.times_per_episode
+        n_rows = max(1, enc.batch_size // per_episode)
+        rows = torch.randint(0, replay.size, (n_rows,))
+        times = torch.randint(0, replay.horizon, (n_rows, per_episode))
+        posterior = self.posterior_at(replay, rows, times + 1).flatten()  # context up to and including step t
         prior_means, prior_vars = self.prior()
         loss, stats = elbo_loss(
             posterior,
             prior_means,
             prior_vars,
             self.decoder,
-            self.decode_targets(replay, rows, times),
-            alpha_kl=self.cfg.encoder.alpha_kl,
-            beta_kl=self.cfg.encoder.beta_kl,
-            scale=self.cfg.encoder.reward_loss_scale,
+            self.decode_targets(replay, rows.repeat_interleave(per_episode), times.reshape(-1)),
+            alpha_kl=enc.alpha_kl,
+            beta_kl=enc.beta_kl,
+            scale=enc.reward_loss_scale,
         )
         check_finite("elbo/loss", loss)
         self.inference_opt.zero_grad(set_to_none=True)
@@ -121,28 +137,30 @@ class StableAgent(nn.Module):
 
     # ------------------------------------------------------------------ relabeling and SAC
     @torch.no_grad()
-    def relabel_buffer(self, replay: EpisodicReplay, chunk: int = 8192) -> None:
+    def encodings_at(self, replay: EpisodicReplay, rows: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+        """Detached task encodings (N, M, E) with each episode's own latent-sampling noise."""
+        post = self.posterior_at(replay, rows, times).flatten()
+        noise = replay.noise[rows].repeat_interleave(times.shape[1], dim=0)
+        return self.task_rep(post, noise).reshape(*times.shape, -1)
+
+    @torch.no_grad()
+    def relabel_buffer(self, replay: EpisodicReplay, chunk_rows: int = 64) -> None:
         """Re-encode every stored step with the current encoder (CEMRL/STABLE relabeling)."""
         self.encoder.eval()
-        H, T = replay.horizon, self.cfg.encoder.window
-        rows = torch.arange(replay.size).repeat_interleave(H + 1)
-        ends = torch.arange(H + 1).repeat(replay.size)
-        out = torch.empty(rows.shape[0], replay.enc_dim)
-        for i in range(0, rows.shape[0], chunk):
-            r = rows[i : i + chunk]
-            out[i : i + chunk] = self.encode(replay.windows(r, ends[i : i + chunk], T), replay.noise[r])
-        replay.enc[: replay.size] = out.reshape(replay.size, H + 1, -1)
+        H = replay.horizon
+        for i in range(0, replay.size, chunk_rows):
+            rows = torch.arange(i, min(i + chunk_rows, replay.size))
+            times = torch.arange(H + 1)[None].expand(rows.shape[0], H + 1)
+            replay.enc[rows] = self.encodings_at(replay, rows, times)
         self.encoder.train()
 
     def sac_batch(self, replay: EpisodicReplay) -> SACBatch:
         rows, times = replay.sample_index(self.cfg.sac.batch_size)
         if self.cfg.train.relabel == "buffer":
             enc, next_enc = replay.enc[rows, times], replay.enc[rows, times + 1]
-        else:  # TIGR: encode this batch's windows on the fly
-            T = self.cfg.encoder.window
-            windows = torch.cat([replay.windows(rows, times, T), replay.windows(rows, times + 1, T)])
-            both = self.encode(windows, replay.noise[rows].repeat(2, 1))
-            enc, next_enc = both.chunk(2)
+        else:  # TIGR: encode this batch's contexts on the fly
+            both = self.encodings_at(replay, rows, torch.stack([times, times + 1], dim=1))
+            enc, next_enc = both[:, 0], both[:, 1]
         return SACBatch(
             replay.obs[rows, times],
             replay.act[rows, times],

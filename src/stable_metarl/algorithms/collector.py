@@ -49,8 +49,10 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
     task_index = np.zeros((B, H), dtype=np.int64)
     agent.eval()
     noise = agent.task_rep.sample_noise(B)
+    whole_episode = agent.cfg.encoder.context == "episode"
+    h = torch.zeros(B, agent.encoder.hidden_dim)  # GRU state over the episode so far
     for t in range(H + 1):
-        post = agent.encoder(context)
+        post = agent.encoder.heads(h) if whole_episode else agent.encoder(context)
         enc = agent.task_rep(post, noise)
         flat_p = post.probs.reshape(B, -1)
         best = flat_p.argmax(-1)
@@ -68,7 +70,10 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
         rew = torch.as_tensor(rew, dtype=torch.float32)
         out_obs[:, t], out_act[:, t], out_rew[:, t], out_next[:, t] = obs, action, rew, next_obs
         step = torch.cat([obs, action, rew[:, None], next_obs, torch.ones(B, 1)], dim=-1)
-        context = torch.cat([context[:, 1:], step[:, None]], dim=1)
+        if whole_episode:
+            h = agent.encoder.step(step, h)
+        else:
+            context = torch.cat([context[:, 1:], step[:, None]], dim=1)
         obs = next_obs
     agent.train()
     return Rollout(out_obs, out_act, out_rew, out_next, encs, means, probs, task_index, noise)

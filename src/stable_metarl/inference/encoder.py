@@ -30,6 +30,11 @@ class Posterior:
     def detach(self) -> Posterior:
         return Posterior(self.probs.detach(), self.means.detach(), self.vars.detach())
 
+    def flatten(self) -> Posterior:
+        """Merge all leading axes into one batch axis."""
+        C, K, n = self.means.shape[-3:]
+        return Posterior(self.probs.reshape(-1, C, K), self.means.reshape(-1, C, K, n), self.vars.reshape(-1, C, K, n))
+
 
 class MixtureEncoder(nn.Module):
     """Window (B, T, transition.dim) -> Posterior.
@@ -49,12 +54,35 @@ class MixtureEncoder(nn.Module):
         self.means = EquivariantLinear(h_rep, spaces.orbit_latent.copies(C * O))
         self.raw_vars = EquivariantLinear(h_rep, spaces.orbit_latent.abs().copies(C * O))
 
-    def forward(self, window: torch.Tensor) -> Posterior:
-        _, h = self.gru(window)
-        B = h.shape[0]
+    @property
+    def hidden_dim(self) -> int:
+        return self.gru.rho_hidden.dim
+
+    def heads(self, h: torch.Tensor) -> Posterior:
+        """GRU state(s) (..., H) -> Posterior with leading axes (...)."""
+        lead = h.shape[:-1]
         C, K, n = self.spaces.num_channels, self.spaces.num_clusters, self.spaces.latent.dim
-        probs = F.softmax(self.logits(h), dim=-1).reshape(B, C, K)
+        probs = F.softmax(self.logits(h), dim=-1).reshape(*lead, C, K)
         # orbit j, element l, latent i: index ((c * O + j) * |G| + l) * n + i == (c * K + k) * n + i
-        means = self.means(h).reshape(B, C, K, n)
-        variances = F.softplus(self.raw_vars(h)).reshape(B, C, K, n) + MIN_VARIANCE
+        means = self.means(h).reshape(*lead, C, K, n)
+        variances = F.softplus(self.raw_vars(h)).reshape(*lead, C, K, n) + MIN_VARIANCE
         return Posterior(probs, means, variances)
+
+    def forward(self, window: torch.Tensor) -> Posterior:
+        """A context window (B, T, D_tr) -> the posterior after it."""
+        _, h = self.gru(window)
+        return self.heads(h)
+
+    def step(self, transition: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        """One transition (B, D_tr) folded into the GRU state (B, H): whole-episode context."""
+        return self.gru(transition[:, None], h)[1]
+
+    def states_at(self, sequences: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+        """GRU states after the first ``times`` transitions of each sequence.
+
+        sequences (N, L, D_tr), times (N, M) with 0 <= times <= L -> states (N, M, H); the state
+        after 0 transitions (the empty context) is the zero initial state.
+        """
+        out, _ = self.gru(sequences)
+        out = torch.cat([torch.zeros_like(out[:, :1]), out], dim=1)  # out[:, t] = after t transitions
+        return torch.gather(out, 1, times[..., None].expand(*times.shape, out.shape[-1]))
