@@ -32,7 +32,9 @@ class EnvConfig:
 
 @dataclass
 class EncoderConfig:
-    context: str = "episode"  #: "episode": the GRU reads the whole episode so far (the report's §3.1); "window": the last T transitions (reference code)
+    #: "episode": the GRU reads the whole episode so far (the report's §3.1); "window": the last
+    #: T transitions (the reference code)
+    context: str = "episode"
     window: int = 8  #: T for context="window", and the decoded window for decode="window" (reference STABLE: 8)
     times_per_episode: int = (
         16  #: context="episode": ELBO windows taken from each sampled episode (one GRU pass serves them all)
