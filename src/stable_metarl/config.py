@@ -35,9 +35,9 @@ class EncoderConfig:
     #: "episode": the GRU reads the whole episode so far (the report's §3.1); "window": the last
     #: T transitions (the reference code)
     context: str = "episode"
-    window: int = 8  #: T for context="window", and the decoded window for decode="window" (reference STABLE: 8)
-    times_per_episode: int = (
-        16  #: context="episode": ELBO windows taken from each sampled episode (one GRU pass serves them all)
+    window: int = 8  #: T for context="window"; also the span decode="window" reconstructs (reference: 8)
+    #: context="episode": ELBO samples per sampled episode (one GRU pass serves them all)
+    times_per_episode: int = 16
     )
     hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
     num_channels: int = 1  #: C, qualitatively distinct task families
