@@ -38,7 +38,6 @@ class EncoderConfig:
     window: int = 8  #: T for context="window"; also the span decode="window" reconstructs (reference: 8)
     #: context="episode": ELBO samples per sampled episode (one GRU pass serves them all)
     times_per_episode: int = 16
-    )
     hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
