@@ -45,11 +45,23 @@ def _eval(args) -> int:
     return 0
 
 
+def _report(args) -> int:
+    from stable_metarl.viz.report import write_report
+
+    out = write_report(args.run_dirs, args.out)
+    print(f"report: {out / 'report.md'}")
+    return 0
+
+
 def _demo(args) -> int:
     args.preset, args.resume, args.quiet = "toy1d", False, False
     args.overrides = [f"{k}={v}" for k, v in DEMO_OVERRIDES.items()] + list(args.overrides)
     args.run_dir = args.run_dir or "runs/demo"
-    return _train(args)
+    code = _train(args)
+    if code == 0:
+        args.run_dirs, args.out = [args.run_dir], None
+        code = _report(args)
+    return code
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -65,6 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("eval", help="evaluate a run's last checkpoint on its test and OOD tasks")
     p.add_argument("run_dir")
     p.set_defaults(fn=_eval)
+    p = sub.add_parser("report", help="figures and a Markdown summary of one or more runs")
+    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("--out", help="output folder (default: RUN_DIR/report of the first run)")
+    p.set_defaults(fn=_report)
     p = sub.add_parser("demo", help="a short Toy1D training run")
     p.add_argument("--run-dir")
     p.add_argument("overrides", nargs="*")

@@ -39,6 +39,8 @@ class EncoderConfig:
     #: context="episode": ELBO samples per sampled episode (one GRU pass serves them all)
     times_per_episode: int = 16
     hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
+    state_input_scale: float = 0.1  #: states are multiplied by this before the GRU
+    reward_input_scale: float = 0.1  #: rewards are multiplied by this before the GRU
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
     latent_dim: int = 1  #: n, dimension of z

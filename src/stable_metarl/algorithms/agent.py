@@ -37,7 +37,9 @@ class StableAgent(nn.Module):
             num_channels=enc.num_channels,
             equivariant=cfg.env.group == "declared",
         )
-        self.encoder = MixtureEncoder(self.spaces, enc.hidden)
+        self.encoder = MixtureEncoder(
+            self.spaces, enc.hidden, state_scale=enc.state_input_scale, reward_scale=enc.reward_input_scale
+        )
         self.prior = SymmetricPrior(
             self.spaces, sigma=enc.prior_sigma, grid_range=enc.prior_range, learn=enc.learn_prior
         )

@@ -42,9 +42,24 @@ class MixtureEncoder(nn.Module):
     The transition is (s, a, r, s', mask); masked (padded) steps are zeros with mask 0.
     """
 
-    def __init__(self, spaces: AgentSpaces, hidden: int) -> None:
+    def __init__(
+        self, spaces: AgentSpaces, hidden: int, *, state_scale: float = 1.0, reward_scale: float = 1.0
+    ) -> None:
         super().__init__()
         self.spaces = spaces
+        # Fixed per-field input scales keep GRU gates out of saturation (Toy1D positions reach 40,
+        # rewards -25). A scalar per field commutes with every representation: still equivariant.
+        d, a = spaces.state.dim, spaces.action.dim
+        scale = torch.cat(
+            [
+                torch.full((d,), state_scale),
+                torch.ones(a),
+                torch.tensor([reward_scale]),
+                torch.full((d,), state_scale),
+                torch.ones(1),
+            ]
+        )
+        self.register_buffer("input_scale", scale, persistent=False)
         h_rep = regular_hidden(spaces.group, hidden)
         self.gru = EquivariantGRU(spaces.transition, h_rep)
         C, O = spaces.num_channels, spaces.num_orbits
@@ -70,12 +85,12 @@ class MixtureEncoder(nn.Module):
 
     def forward(self, window: torch.Tensor) -> Posterior:
         """A context window (B, T, D_tr) -> the posterior after it."""
-        _, h = self.gru(window)
+        _, h = self.gru(window * self.input_scale)
         return self.heads(h)
 
     def step(self, transition: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
         """One transition (B, D_tr) folded into the GRU state (B, H): whole-episode context."""
-        return self.gru(transition[:, None], h)[1]
+        return self.gru((transition * self.input_scale)[:, None], h)[1]
 
     def states_at(self, sequences: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
         """GRU states after the first ``times`` transitions of each sequence.
@@ -83,6 +98,6 @@ class MixtureEncoder(nn.Module):
         sequences (N, L, D_tr), times (N, M) with 0 <= times <= L -> states (N, M, H); the state
         after 0 transitions (the empty context) is the zero initial state.
         """
-        out, _ = self.gru(sequences)
+        out, _ = self.gru(sequences * self.input_scale)
         out = torch.cat([torch.zeros_like(out[:, :1]), out], dim=1)  # out[:, t] = after t transitions
         return torch.gather(out, 1, times[..., None].expand(*times.shape, out.shape[-1]))

@@ -1,0 +1,79 @@
+"""Headless figures (SPEC §6): learning curves, positions vs goals, the encoding over an episode."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # never a GUI backend (SPEC §9)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def learning_curves(runs: dict[str, list[list[dict]]], path: Path, x_key: str = "epoch") -> Path:
+    """runs: label -> list over seeds of metric records. Mean with min-max band over seeds."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    for ax, split in zip(axes, ("test", "ood"), strict=True):
+        for label, seeds in runs.items():
+            curves = [[(m[x_key], m[f"eval/{split}_score"]) for m in s if f"eval/{split}_score" in m] for s in seeds]
+            curves = [c for c in curves if c]
+            if not curves:
+                continue
+            n = min(len(c) for c in curves)
+            x = np.array([p[0] for p in curves[0][:n]])
+            y = np.array([[p[1] for p in c[:n]] for c in curves])
+            ax.plot(x, y.mean(0), label=f"{label} ({len(curves)} seeds)")
+            ax.fill_between(x, y.min(0), y.max(0), alpha=0.2)
+        ax.axhline(1.0, color="k", lw=0.5, ls="--")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_title(f"{'in-distribution test' if split == 'test' else 'OOD (mirrored)'} goals")
+        ax.set_xlabel(x_key.replace("_", " "))
+    axes[0].set_ylabel("normalised score (0 = still, 1 = oracle)")
+    axes[0].legend(fontsize=8)
+    return _save(fig, path)
+
+
+def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int = 8) -> Path:
+    """Agent position over an episode (solid) against its goal (dashed), per split."""
+    fig, axes = plt.subplots(1, len(rollouts), figsize=(5 * len(rollouts), 3.8), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, (split, ro) in zip(axes, rollouts.items(), strict=True):
+        tasks = tasks_by_split[split]
+        x = ro.next_obs[:, :, 0].numpy()
+        for i in range(min(max_tasks, len(tasks))):
+            (line,) = ax.plot(np.arange(1, x.shape[1] + 1), x[i], lw=1.2)
+            ax.axhline(float(np.asarray(tasks[i].target)[0]), color=line.get_color(), ls="--", lw=0.8)
+        ax.set_title(f"{split}: position (solid) vs goal (dashed)")
+        ax.set_xlabel("step")
+    axes[0].set_ylabel("x")
+    return _save(fig, path)
+
+
+def encoding_over_episode(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int = 8) -> Path:
+    """Mean of the most likely mixture component (top) and the component probabilities (bottom)."""
+    fig, axes = plt.subplots(2, len(rollouts), figsize=(5 * len(rollouts), 6), sharex=True)
+    axes = np.array(axes).reshape(2, -1)
+    for j, (split, ro) in enumerate(rollouts.items()):
+        tasks = tasks_by_split[split]
+        for i in range(min(max_tasks, len(tasks))):
+            axes[0, j].plot(
+                ro.posterior_means[i, :, 0].numpy(), lw=1.0, label=f"g={float(np.asarray(tasks[i].target)[0]):.1f}"
+            )
+        probs = ro.posterior_probs[0].numpy()
+        for k in range(probs.shape[1]):
+            axes[1, j].plot(probs[:, k], lw=1.0, label=f"component {k}")
+        axes[0, j].set_title(f"{split}: mean of the most likely component")
+        axes[1, j].set_title(f"{split}: component probabilities (first task)")
+        axes[1, j].set_xlabel("step")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    axes[1, 0].legend(fontsize=7)
+    return _save(fig, path)
