@@ -58,6 +58,21 @@ def sync_vector_rate(B: int, steps: int) -> float:
     return B * steps / (time.perf_counter() - t)
 
 
+def mujoco_rate(name: str, steps: int) -> float:
+    from stable_metarl.envs import make_env
+
+    env = make_env(name)
+    env.set_task(env.sample_tasks(1, "train", 0)[0])
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (steps, *env.action_space.shape))
+    t = time.perf_counter()
+    for i in range(steps):
+        _, _, term, trunc, _ = env.step(actions[i])
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=5)
@@ -78,7 +93,11 @@ def main(argv=None) -> int:
                 "ratio": statistics.median(ours) / statistics.median(sync),
             }
         )
-    out = {"repeats": args.repeats, "cpu_count": os.cpu_count(), "rows": rows}
+    mujoco = {
+        name: statistics.median(mujoco_rate(name, 4000) for _ in range(args.repeats))
+        for name in ("cheetah-vel", "cheetah-multi", "ant-goal")
+    }
+    out = {"repeats": args.repeats, "cpu_count": os.cpu_count(), "rows": rows, "mujoco_steps_per_s": mujoco}
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     tmp = RESULTS.with_suffix(".tmp")
     tmp.write_text(json.dumps(out, indent=2))
@@ -88,6 +107,8 @@ def main(argv=None) -> int:
     for r in rows:
         ours, sync = r["batched_steps_per_s"], r["sync_vector_steps_per_s"]
         print(f"| {r['num_envs']} | {ours:,.0f} | {sync:,.0f} | {r['ratio']:.1f} |")
+    for name, rate in mujoco.items():
+        print(f"MuJoCo {name}: {rate:,.0f} steps/s (one env, random actions)")
     return 0
 
 

@@ -139,3 +139,17 @@ def test_relabeled_encodings_match_those_seen_while_acting(context):
     exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.arange(4), torch.zeros_like(ro.enc), ro.noise)
     exp.agent.relabel_buffer(exp.replay)
     assert torch.allclose(exp.replay.enc[:4], ro.enc, atol=1e-5)
+
+
+def test_report_writes_figures_and_summary(tmp_path):
+    from stable_metarl.viz.report import write_report
+
+    run = tmp_path / "run"
+    train(tiny_cfg(**{"train.epochs": 2}), run, progress=False)
+    out = write_report([run], tmp_path / "report")
+    md = (out / "report.md").read_text()
+    for name in ("score_vs_epoch", "score_vs_env_steps", "positions_vs_goals", "encoding"):
+        png = out / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
+        assert f"({name}.png)" in md
+    assert "| run | env | group |" in md and "toy1d" in md
