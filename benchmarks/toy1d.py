@@ -1,7 +1,9 @@
-"""Toy1D: equivariant STABLE vs the same agent with the trivial group, 5 seeds each (SPEC §5, issue 5).
+"""Toy1D: equivariant STABLE vs the same agent with the trivial group, 5 seeds each (issue 5).
 
-Resumable: a (group, seed) whose summary is already in benchmarks/results/toy1d.json is not
-rerun; each finished seed is written at once (atomically). Every seed is reported.
+Resumable and parallel-safe: each (group, seed) writes benchmarks/results/toy1d/<group>_seed<k>.json
+when it finishes and is skipped when that file exists; benchmarks/results/toy1d.json aggregates
+every finished run (all seeds reported, medians per group). Run two instances with disjoint
+--seeds to use both cores.
 
     python benchmarks/toy1d.py [--seeds 0 1 2 3 4] [--groups declared trivial] [key=value ...]
 """
@@ -20,8 +22,25 @@ from stable_metarl.algorithms.stable import train
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.utils.io import atomic_write_text
 
-RESULTS = Path(__file__).parent / "results" / "toy1d.json"
+RESULTS_DIR = Path(__file__).parent / "results"
+PER_RUN = RESULTS_DIR / "toy1d"
 RUNS = Path(__file__).parent.parent / "runs" / "bench_toy1d"
+
+
+def aggregate() -> dict:
+    runs = {p.stem: json.loads(p.read_text()) for p in sorted(PER_RUN.glob("*.json"))}
+    out: dict = {"runs": runs}
+    for group in sorted({r["group"] for r in runs.values()}):
+        done = [r for r in runs.values() if r["group"] == group]
+        out[f"median_{group}"] = {
+            "seeds": len(done),
+            "test_final": float(np.median([r["test_final"] for r in done])),
+            "ood_final": float(np.median([r["ood_final"] for r in done])),
+            "min_test_stability": float(np.min([r["test_stability"] for r in done])),
+            "max_wall_clock_s": float(np.max([r["wall_clock_s"] for r in done])),
+        }
+    atomic_write_text(RESULTS_DIR / "toy1d.json", json.dumps(out, indent=2))
+    return out
 
 
 def main(argv=None) -> int:
@@ -30,37 +49,37 @@ def main(argv=None) -> int:
     parser.add_argument("--groups", nargs="+", default=["declared", "trivial"])
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
-    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {"runs": {}}
     overrides = parse_overrides(args.overrides)
     for group in args.groups:
         for seed in args.seeds:
-            key = f"{group}/seed{seed}"
-            if key in results["runs"]:
+            path = PER_RUN / f"{group}_seed{seed}.json"
+            if path.exists():
                 continue
             cfg = apply_overrides(load_preset("toy1d"), {**overrides, "env.group": group, "train.seed": seed})
             t = time.perf_counter()
-            res = train(cfg.validate(), RUNS / group / f"seed{seed}", progress=False)
-            s = res.summary
-            results["runs"][key] = {
+            s = train(cfg.validate(), RUNS / group / f"seed{seed}", progress=False).summary
+            record = {
+                "group": group,
+                "seed": seed,
+                "overrides": overrides,
                 "test_final": s["test"]["final_score"],
                 "ood_final": s["ood"]["final_score"],
                 "test_stability": s["test"]["stability"],
+                "ood_stability": s["ood"]["stability"],
                 "test_peak": s["test"]["peak"],
                 "wall_clock_s": time.perf_counter() - t,
+                "env_steps": s.get("env_steps"),
+                "eval_epochs": s["eval_epochs"],
                 "test_scores": s["test"]["scores"],
                 "ood_scores": s["ood"]["scores"],
             }
-            results["overrides"] = overrides
-            for g in args.groups:
-                done = [v for k, v in results["runs"].items() if k.startswith(g + "/")]
-                if done:
-                    results[f"median_{g}"] = {
-                        "test_final": float(np.median([d["test_final"] for d in done])),
-                        "ood_final": float(np.median([d["ood_final"] for d in done])),
-                        "seeds": len(done),
-                    }
-            atomic_write_text(RESULTS, json.dumps(results, indent=2))
-            print(key, json.dumps({k: v for k, v in results["runs"][key].items() if not k.endswith("scores")}))
+            atomic_write_text(path, json.dumps(record, indent=2))
+            print(
+                f"{group} seed {seed}: test {record['test_final']:.3f} ood {record['ood_final']:.3f} "
+                f"stability {record['test_stability']:.3f} ({record['wall_clock_s']:.0f} s)",
+                flush=True,
+            )
+            aggregate()
     return 0
 
 
