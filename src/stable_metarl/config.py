@@ -45,15 +45,17 @@ class EncoderConfig:
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
     latent_dim: int = 1  #: n, dimension of z
     decoder_hidden: int = 64  #: width of the state and reward decoders
-    decode: str = "window"  #: which transitions the decoders reconstruct: "last" | "window" | "episode"
-    lr: float = 3e-4  #: encoder/decoder learning rate (one of the report's key parameters)
+    #: which transitions the decoders reconstruct: "last" | "window" | "episode" (random steps of the
+    #: episode so far; for stationary tasks it keeps the early, informative steps in the ELBO)
+    decode: str = "episode"
+    lr: float = 1e-3  #: encoder/decoder learning rate (one of the report's key parameters)
     batch_size: int = 256  #: windows per ELBO step
     alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)
     beta_kl: float = 1e-3  #: weight of KL(q(c,k|tau) || Uniform) (CEMRL: 1e-3)
     prior_sigma: float = 1.0  #: std of the fixed prior components (a key parameter of the report)
     prior_range: float = 4.0  #: base prior means lie on a grid in [0, prior_range] along the diagonal
     learn_prior: bool = False  #: learn the base prior means and log-stds by the ELBO
-    reward_loss_scale: float = 0.04  #: rewards and states are decoded in units scaled by this
+    reward_loss_scale: float = 1.0  #: states and rewards are multiplied by this inside the squared errors
 
 
 @dataclass
@@ -75,8 +77,8 @@ class TrainConfig:
     epochs: int = 60  #: training epochs
     tasks_per_epoch: int = 20  #: tasks collected per epoch, one episode each, stepped together
     initial_epochs: int = 2  #: epochs collected before the first update
-    recon_steps: int = 32  #: ELBO steps per epoch
-    policy_steps: int = 512  #: SAC updates per epoch
+    recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
+    policy_steps: int = 1024  #: SAC updates per epoch
     relabel: str = "buffer"  #: "buffer" (re-encode the whole buffer, CEMRL) or "batch" (per SAC batch, TIGR)
     policy_input: str = "sample"  #: task representation for the policy: "sample" | "belief" | "grid"
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"

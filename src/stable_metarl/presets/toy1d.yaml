@@ -9,6 +9,6 @@ encoder:
 train:
   epochs: 60
   tasks_per_epoch: 20
-  recon_steps: 32
-  policy_steps: 512
+  recon_steps: 128
+  policy_steps: 1024
   eval_interval: 2
