@@ -28,6 +28,7 @@ from stable_metarl.symmetry import Representation, cluster_permutation, trivial_
 from stable_metarl.utils.io import atomic_write_text
 
 RESULTS = Path(__file__).parent / "results" / "sac_pendulum.json"
+PER_SEED = Path(__file__).parent / "results" / "sac_pendulum"
 HIDDEN, BATCH = 256, 256
 
 
@@ -178,19 +179,36 @@ def throughput(repeats: int = 5, n: int = 200) -> dict:
     }
 
 
+def aggregate() -> dict:
+    seeds = [json.loads(p.read_text()) for p in sorted(PER_SEED.glob("seed*.json"))]
+    out = {"seeds": seeds}
+    tp = PER_SEED / "throughput.json"
+    if tp.exists():
+        out["throughput"] = json.loads(tp.read_text())
+    if seeds:
+        out["mean_last10"] = float(np.mean([s["last10_mean_return"] for s in seeds]))
+        out["worst_seed_last10"] = float(np.min([s["last10_mean_return"] for s in seeds]))
+    atomic_write_text(RESULTS, json.dumps(out, indent=2))
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=20_000)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--seeds", type=int, nargs="*", default=[0, 1, 2])
+    parser.add_argument("--throughput", action=argparse.BooleanOptionalAction, default=True)
     args = parser.parse_args(argv)
-    out = {"throughput": throughput(), "seeds": []}
-    print(json.dumps(out["throughput"]))
-    for seed in args.seeds:
+    PER_SEED.mkdir(parents=True, exist_ok=True)
+    if args.throughput:
+        tp = throughput()
+        atomic_write_text(PER_SEED / "throughput.json", json.dumps(tp, indent=2))
+        print(json.dumps(tp), flush=True)
+    for seed in args.seeds:  # one file per seed: instances with disjoint seeds can run in parallel
         res = run_seed(seed, args.steps)
-        out["seeds"].append(res)
-        print(seed, res["last10_mean_return"], f"{res['wall_clock_s']:.0f}s")
-        out["mean_last10"] = float(np.mean([s["last10_mean_return"] for s in out["seeds"]]))
-        atomic_write_text(RESULTS, json.dumps(out, indent=2))
+        atomic_write_text(PER_SEED / f"seed{seed}.json", json.dumps(res, indent=2))
+        print(seed, res["last10_mean_return"], f"{res['wall_clock_s']:.0f}s", flush=True)
+        aggregate()
+    aggregate()
     return 0
 
 
