@@ -153,3 +153,23 @@ def test_report_writes_figures_and_summary(tmp_path):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
         assert f"({name}.png)" in md
     assert "| run | env | group |" in md and "toy1d" in md
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("env_name, latent", [("ant-goal", 2), ("cheetah-vel", 1)])
+def test_one_epoch_on_mujoco(env_name, latent):
+    cfg = tiny_cfg(
+        **{
+            "env.name": env_name,
+            "encoder.latent_dim": latent,
+            "train.epochs": 1,
+            "train.tasks_per_epoch": 2,
+            "env.num_test_tasks": 2,
+            "env.num_ood_tasks": 2,
+            "encoder.num_clusters": 4,
+        }
+    )
+    exp = Experiment(cfg)
+    record = exp.run_epoch()
+    assert np.isfinite(record["eval/test_return"]) and exp.env_steps == 2 * 200
+    assert exp.agent.spaces.group.order == (4 if env_name == "ant-goal" else 1)

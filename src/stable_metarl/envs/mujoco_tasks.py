@@ -28,7 +28,7 @@ CTRL_COST = 0.05
 def _trivial_symmetry(state_dim: int, action_dim: int) -> EnvSymmetry:
     g = trivial_group()
     t = Representation.trivial(g)
-    return EnvSymmetry(g, t.copies(state_dim), t.copies(action_dim), lambda _, task: task)
+    return EnvSymmetry(g, t.copies(state_dim), t.copies(action_dim), lambda _, task: task, task_rep=t)
 
 
 class _MetaMujoco:
@@ -300,5 +300,9 @@ class AntGoal(_MetaMujoco, AntEnv):
         action_rep = Representation.from_generators(group, [act], name="ant_action")
         goal_rep = Representation.defining(group)
         return EnvSymmetry(
-            group, state_rep, action_rep, lambda g, task: Task(task.family, goal_rep.matrices[g] @ task.target, "goal")
+            group,
+            state_rep,
+            action_rep,
+            lambda g, task: Task(task.family, goal_rep.matrices[g] @ task.target, "goal"),
+            task_rep=goal_rep,
         )

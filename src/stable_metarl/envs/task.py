@@ -45,6 +45,13 @@ class EnvSymmetry:
     state_rep: Representation
     action_rep: Representation
     act_on_task: Callable[[int, Task], Task]
+    #: how g acts on the task parameter (goal, velocity); the default latent representation J.
+    #: None: the same as the state representation (toy envs, where goals live in state space).
+    task_rep: Representation | None = None
+
+    @property
+    def parameter_rep(self) -> Representation:
+        return self.task_rep if self.task_rep is not None else self.state_rep
 
     def __post_init__(self) -> None:
         for name, rep in (("state_rep", self.state_rep), ("action_rep", self.action_rep)):

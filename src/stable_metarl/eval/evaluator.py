@@ -16,14 +16,13 @@ def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool)
             agent, env.batched(len(tasks)), tasks, deterministic=True, stochastic_first_action=stochastic_first_action
         )
         returns = ro.returns.numpy().astype(np.float64)
-        scores = np.array(
-            [
-                normalized_score(r, env.oracle_return(t), env.still_return(t))
-                for r, t in zip(returns, tasks, strict=True)
-            ]
-        )
-        final_x = ro.next_obs[:, -1].numpy()
+        if hasattr(env, "oracle_return"):
+            refs = [(env.oracle_return(t), env.still_return(t)) for t in tasks]
+            scores = np.array([normalized_score(r, o, s) for r, (o, s) in zip(returns, refs, strict=True)])
+        else:  # MuJoCo tasks have no closed-form oracle: returns only
+            scores = np.full(len(tasks), np.nan)
         targets = np.array([np.asarray(getattr(t, "tasks", [t])[-1].target) for t in tasks])
+        final_x = ro.next_obs[:, -1, : targets.shape[1]].numpy()  # toy envs and ant: position first
         results[split] = {
             "return": float(returns.mean()),
             "score": float(scores.mean()),

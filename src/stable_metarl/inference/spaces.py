@@ -62,8 +62,9 @@ def build_spaces(
 ) -> AgentSpaces:
     """Spaces for an env's declared symmetry, or all-trivial ones for the non-equivariant baseline.
 
-    J is the state representation (the latent lives where goals live, as in Toy1D/Toy2D); it
-    must be a signed permutation of the latent's dimension.
+    J is the representation of the task parameter (the latent lives where goals live): the
+    env's ``task_rep``, or its state representation when none is declared. J must be a signed
+    permutation of the latent's dimension; with the trivial group J is trivial of any dimension.
     """
     if not equivariant:
         g = trivial_group()
@@ -76,18 +77,16 @@ def build_spaces(
             cluster_permutation(g, num_clusters),
             num_channels,
         )
-    state = symmetry.state_rep
-    if state.dim != latent_dim or not state.is_monomial():
+    group = symmetry.group
+    latent = symmetry.parameter_rep
+    if group.order == 1:
+        latent = Representation.trivial(group).copies(latent_dim)
+    if latent.dim != latent_dim or not latent.is_monomial():
         raise ValueError(
-            f"encoder.latent_dim={latent_dim}: the latent representation J defaults to the state "
-            f"representation {state.name!r} (dim {state.dim}), which must be a signed permutation "
+            f"encoder.latent_dim={latent_dim}: the latent representation J is the task-parameter "
+            f"representation {latent.name!r} (dim {latent.dim}), which must be a signed permutation "
             "of the same dimension"
         )
     return AgentSpaces(
-        symmetry.group,
-        state,
-        symmetry.action_rep,
-        state,
-        cluster_permutation(symmetry.group, num_clusters),
-        num_channels,
+        group, symmetry.state_rep, symmetry.action_rep, latent, cluster_permutation(group, num_clusters), num_channels
     )
