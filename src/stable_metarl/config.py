@@ -80,7 +80,10 @@ class TrainConfig:
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
     policy_steps: int = 1024  #: SAC updates per epoch
     relabel: str = "buffer"  #: "buffer" (re-encode the whole buffer, CEMRL) or "batch" (per SAC batch, TIGR)
-    policy_input: str = "sample"  #: task representation for the policy: "sample" | "belief" | "grid"
+    #: task representation for the policy: "sample" | "belief" | "grid", or "oracle" (the true task
+    #: parameter and family: the upper bound task inference can approach, and a pipeline check)
+    policy_input: str = "sample"
+    oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
     grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis
     symmetry_breaking: str = "latent_sample"  #: "latent_sample" | "stochastic_first_action" | "none"
@@ -108,7 +111,7 @@ class ExperimentConfig:
             "encoder.decode": (self.encoder.decode, ("last", "window", "episode")),
             "encoder.context": (self.encoder.context, ("episode", "window")),
             "train.relabel": (self.train.relabel, ("buffer", "batch")),
-            "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid")),
+            "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid", "oracle")),
             "train.symmetry_breaking": (
                 self.train.symmetry_breaking,
                 ("latent_sample", "stochastic_first_action", "none"),

@@ -53,7 +53,11 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
     h = torch.zeros(B, agent.encoder.hidden_dim)  # GRU state over the episode so far
     for t in range(H + 1):
         post = agent.encoder.heads(h) if whole_episode else agent.encoder(context)
-        enc = agent.task_rep(post, noise)
+        if agent.task_rep.mode == "oracle":
+            families, targets = batched_env.active_targets()
+            enc = agent.task_rep.oracle(torch.as_tensor(families), torch.as_tensor(targets))
+        else:
+            enc = agent.task_rep(post, noise)
         flat_p = post.probs.reshape(B, -1)
         best = flat_p.argmax(-1)
         encs[:, t], probs[:, t] = enc, flat_p

@@ -45,7 +45,7 @@ class TrainResult:
 
 def check_config(cfg: ExperimentConfig) -> None:
     cfg.validate()
-    if cfg.train.policy_input != "sample" and cfg.train.symmetry_breaking == "latent_sample":
+    if cfg.train.policy_input in ("belief", "grid") and cfg.train.symmetry_breaking == "latent_sample":
         raise ConfigError(
             f"train.symmetry_breaking='latent_sample' needs train.policy_input='sample' (got "
             f"{cfg.train.policy_input!r}): a {cfg.train.policy_input} encoding is deterministic, so an "
@@ -105,7 +105,7 @@ class Experiment:
                 stats.update(self.agent.elbo_step(self.replay))
             times["elbo_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            if tr.relabel == "buffer":
+            if tr.relabel == "buffer" and tr.policy_input != "oracle":  # oracle encodings never change
                 self.agent.relabel_buffer(self.replay)
             times["relabel_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()

@@ -32,6 +32,9 @@ class LoopedBatchEnv:
         self._seed += self.num_envs
         return np.stack(obs)
 
+    def active_targets(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([t.family for t in self.tasks]), np.stack([np.asarray(t.target) for t in self.tasks])
+
     def active_task_index(self) -> np.ndarray:
         return np.zeros(self.num_envs, dtype=np.int64)
 

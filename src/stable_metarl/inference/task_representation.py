@@ -16,12 +16,20 @@ from stable_metarl.symmetry import Representation, direct_sum
 
 
 class TaskRepresentation:
-    def __init__(self, spaces: AgentSpaces, mode: str, *, grid_resolution: int = 16, grid_range: float = 6.0) -> None:
-        if mode not in ("sample", "belief", "grid"):
-            raise ValueError(f"policy_input={mode!r}: expected 'sample', 'belief' or 'grid'")
-        self.spaces, self.mode = spaces, mode
+    def __init__(
+        self,
+        spaces: AgentSpaces,
+        mode: str,
+        *,
+        grid_resolution: int = 16,
+        grid_range: float = 6.0,
+        oracle_scale: float = 0.2,
+    ) -> None:
+        if mode not in ("sample", "belief", "grid", "oracle"):
+            raise ValueError(f"policy_input={mode!r}: expected 'sample', 'belief', 'grid' or 'oracle'")
+        self.spaces, self.mode, self.oracle_scale = spaces, mode, oracle_scale
         C, O = spaces.num_channels, spaces.num_orbits
-        if mode == "sample":
+        if mode in ("sample", "oracle"):  # one-hot channel (+) a point in the latent space
             self.rep = direct_sum(spaces.channels, spaces.latent)
         elif mode == "belief":
             self.rep = direct_sum(
@@ -62,6 +70,16 @@ class TaskRepresentation:
         ck = self.spaces.num_channels * self.spaces.num_clusters
         gumbel = -torch.log(-torch.log(torch.rand(batch, ck).clamp(1e-20, 1.0)))
         return torch.cat([gumbel, torch.randn(batch, self.spaces.latent.dim)], dim=-1)
+
+    def oracle(self, families: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+        """The true task as an encoding: one-hot family (as channel) (+) scaled parameter, (B, dim)."""
+        C = self.spaces.num_channels
+        if int(families.max()) >= C:
+            raise ValueError(
+                f"policy_input='oracle': task family {int(families.max())} needs encoder.num_channels > it"
+            )
+        onehot = torch.nn.functional.one_hot(families.long(), C).float()
+        return torch.cat([onehot, self.oracle_scale * targets.float()], dim=-1)
 
     @torch.no_grad()
     def __call__(self, post: Posterior, noise: torch.Tensor | tuple | None = None) -> torch.Tensor:
