@@ -15,7 +15,7 @@ from pathlib import Path
 
 from stable_metarl.config import ConfigError, apply_overrides, load_preset, parse_overrides
 
-DEMO_OVERRIDES = {"train.epochs": 16, "train.eval_interval": 4}
+DEMO_OVERRIDES = {"train.epochs": 10, "train.eval_interval": 2, "train.policy_steps": 512, "train.recon_steps": 64}
 
 
 def _train(args) -> int:
