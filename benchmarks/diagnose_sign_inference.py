@@ -1,0 +1,94 @@
+"""Encoder-only diagnostic for Toy1D: does the ELBO-trained posterior learn the goal's sign?
+
+Collects random-policy episodes (the untrained agent), trains only the encoder/decoders by the
+ELBO, and measures, for every stored episode at step 150, (a) how often the sign of the goal
+implied by the decoder (decoded reward at s=+3 vs s=-3 under the most likely component) is
+right, and (b) the mean probability of the most likely component. An equivariant encoder can
+only get the sign from the trajectory (never from the one-sided training distribution), so this
+isolates the inference problem from RL. Writes benchmarks/results/diagnose_sign_inference.json.
+
+    python benchmarks/diagnose_sign_inference.py [--steps 1000] [key=value ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from stable_metarl.algorithms.collector import rollout
+from stable_metarl.algorithms.stable import Experiment
+from stable_metarl.config import apply_overrides, load_preset, parse_overrides
+from stable_metarl.utils.io import atomic_write_text
+
+RESULTS = Path(__file__).parent / "results" / "diagnose_sign_inference.json"
+
+
+@torch.no_grad()
+def implied_sign_accuracy(exp: Experiment, goals: torch.Tensor, t: int = 150) -> tuple[float, float]:
+    n = exp.replay.size
+    rows = torch.arange(n)
+    post = exp.agent.posterior_at(exp.replay, rows, torch.full((n, 1), t))
+    probs = post.probs.reshape(n, -1)
+    best = probs.argmax(-1)
+    z = post.means.reshape(n, probs.shape[1], -1)[torch.arange(n), best]
+    c = torch.nn.functional.one_hot(best // exp.agent.spaces.num_clusters, exp.agent.spaces.num_channels).float()
+    zeros = torch.zeros(n, exp.agent.spaces.action.dim)
+    _, r_plus = exp.agent.decoder(torch.full((n, 1), 3.0), zeros, c, z)
+    _, r_minus = exp.agent.decoder(torch.full((n, 1), -3.0), zeros, c, z)
+    accuracy = (torch.sign(r_plus - r_minus) == torch.sign(goals)).float().mean().item()
+    return accuracy, probs.max(-1).values.mean().item()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("overrides", nargs="*")
+    args = parser.parse_args(argv)
+    cfg = apply_overrides(load_preset("toy1d"), parse_overrides(args.overrides))
+    exp = Experiment(cfg.validate())
+    tr = cfg.train
+    for _ in range(args.episodes // tr.tasks_per_epoch):
+        pick = exp.rng.choice(len(exp.train_tasks), tr.tasks_per_epoch)
+        ro = rollout(
+            exp.agent,
+            exp.collector_env,
+            [exp.train_tasks[i] for i in pick],
+            deterministic=False,
+            stochastic_first_action=False,
+        )
+        exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
+    goals = torch.tensor([exp.train_tasks[i].target[0] for i in exp.replay.task_id[: exp.replay.size]])
+    curve = []
+    t0 = time.perf_counter()
+    for step in range(1, args.steps + 1):
+        stats = exp.agent.elbo_step(exp.replay)
+        if step % 200 == 0 or step == args.steps:
+            acc, conf = implied_sign_accuracy(exp, goals)
+            curve.append(
+                {
+                    "step": step,
+                    "reconstruction": stats["elbo/reconstruction"],
+                    "sign_accuracy": acc,
+                    "max_component_prob": conf,
+                    "elapsed_s": time.perf_counter() - t0,
+                }
+            )
+            print(json.dumps(curve[-1]), flush=True)
+    out = {
+        "overrides": parse_overrides(args.overrides),
+        "episodes": exp.replay.size,
+        "mean_abs_x_at_150": exp.replay.obs[: exp.replay.size, 150, 0].abs().mean().item(),
+        "curve": curve,
+    }
+    atomic_write_text(RESULTS, json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
