@@ -7,7 +7,12 @@ right, and (b) the mean probability of the most likely component. An equivariant
 only get the sign from the trajectory (never from the one-sided training distribution), so this
 isolates the inference problem from RL. Writes benchmarks/results/diagnose_sign_inference.json.
 
-    python benchmarks/diagnose_sign_inference.py [--steps 1000] [key=value ...]
+``--supervised`` is the capacity check: it mirrors every other episode (so both signs occur),
+trains the same encoder by cross-entropy on the goal's sign (cluster 0 <-> g > 0, an
+equivariant labelling) with encoder.num_clusters=2, and reports held-out accuracy at steps
+10/50/150. Writes benchmarks/results/diagnose_sign_supervised.json.
+
+    python benchmarks/diagnose_sign_inference.py [--steps 1000] [--supervised] [key=value ...]
 """
 
 from __future__ import annotations
@@ -44,13 +49,46 @@ def implied_sign_accuracy(exp: Experiment, goals: torch.Tensor, t: int = 150) ->
     return accuracy, probs.max(-1).values.mean().item()
 
 
+def supervised(exp: Experiment, steps: int) -> dict:
+    """Cross-entropy on the sign: can the equivariant encoder represent it at all?"""
+    replay, n = exp.replay, exp.replay.size
+    flip = torch.arange(n) % 2 == 1
+    for name in ("obs", "act", "next_obs"):  # the mirror image of an episode is an episode of -g
+        getattr(replay, name)[:n][flip] *= -1
+    goals = torch.tensor([exp.train_tasks[i].target[0] for i in replay.task_id[:n]]) * torch.where(flip, -1.0, 1.0)
+    label = (goals < 0).long()
+    train_rows, test_rows = torch.arange(0, int(0.8 * n)), torch.arange(int(0.8 * n), n)
+    opt = torch.optim.Adam(exp.agent.encoder.parameters(), 1e-3)
+    curve = []
+    for step in range(1, steps + 1):
+        rows = train_rows[torch.randint(0, len(train_rows), (16,))]
+        times = torch.randint(5, replay.horizon, (16, 16))
+        probs = exp.agent.posterior_at(replay, rows, times).probs.reshape(-1, 2)
+        loss = torch.nn.functional.nll_loss(torch.log(probs + 1e-9), label[rows].repeat_interleave(16))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        if step % 100 == 0 or step == steps:
+            with torch.no_grad():
+                at = torch.tensor([[10, 50, 150]]).expand(len(test_rows), 3)
+                p = exp.agent.posterior_at(replay, test_rows, at).probs.reshape(len(test_rows), 3, 2)
+                acc = [(p[:, j].argmax(-1) == label[test_rows]).float().mean().item() for j in range(3)]
+            curve.append({"step": step, "loss": loss.item(), "held_out_sign_accuracy_t10_50_150": acc})
+            print(json.dumps(curve[-1]), flush=True)
+    return {"curve": curve}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--episodes", type=int, default=200)
+    parser.add_argument("--supervised", action="store_true", help="the capacity check (see the docstring)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
-    cfg = apply_overrides(load_preset("toy1d"), parse_overrides(args.overrides))
+    overrides = parse_overrides(args.overrides)
+    if args.supervised:
+        overrides = {"encoder.num_clusters": 2, **overrides}
+    cfg = apply_overrides(load_preset("toy1d"), overrides)
     exp = Experiment(cfg.validate())
     tr = cfg.train
     for _ in range(args.episodes // tr.tasks_per_epoch):
@@ -63,6 +101,10 @@ def main(argv=None) -> int:
             stochastic_first_action=False,
         )
         exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
+    if args.supervised:
+        out = supervised(exp, args.steps) | {"overrides": overrides, "episodes": exp.replay.size}
+        atomic_write_text(RESULTS.with_name("diagnose_sign_supervised.json"), json.dumps(out, indent=2))
+        return 0
     goals = torch.tensor([exp.train_tasks[i].target[0] for i in exp.replay.task_id[: exp.replay.size]])
     curve = []
     t0 = time.perf_counter()
