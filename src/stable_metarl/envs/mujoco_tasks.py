@@ -19,7 +19,7 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
-from stable_metarl.envs.task import EnvSymmetry, Task, split_rng
+from stable_metarl.envs.task import EnvSymmetry, Task, TaskHolder, split_rng
 from stable_metarl.symmetry import Representation, cyclic, trivial_group
 
 CTRL_COST = 0.05
@@ -31,24 +31,15 @@ def _trivial_symmetry(state_dim: int, action_dim: int) -> EnvSymmetry:
     return EnvSymmetry(g, t.copies(state_dim), t.copies(action_dim), lambda _, task: task, task_rep=t)
 
 
-class _MetaMujoco:
-    """Shared task plumbing: a horizon, set_task with validation, full-state get/set."""
+class _MetaMujoco(TaskHolder):
+    """Shared plumbing of the MuJoCo meta-tasks: a horizon, action checks, the looped batch."""
 
     horizon: int
-    _task: Task
 
     def _init_meta(self, horizon: int) -> None:
         self.horizon = int(horizon)
         self._t = 0
         self._task = self.sample_tasks(1, "train", 0)[0]
-
-    def set_task(self, task: Task) -> None:
-        self.validate_task(task)
-        self._task = task
-
-    @property
-    def task(self) -> Task:
-        return self._task
 
     def _check_action(self, action) -> np.ndarray:
         action = np.asarray(action, dtype=np.float64)

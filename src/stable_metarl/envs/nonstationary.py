@@ -19,10 +19,6 @@ from stable_metarl.envs.task import EnvSymmetry, Task
 class TaskSchedule:
     tasks: tuple[Task, ...]
 
-    @property
-    def family(self) -> int:
-        return self.tasks[0].family
-
 
 class NonStationaryEnv(gym.Env):
     """Wraps a meta-env ``base`` (with sample_tasks/set_task and a ``horizon``) into a longer
@@ -50,7 +46,6 @@ class NonStationaryEnv(gym.Env):
         self.tasks_per_episode = tasks_per_episode or (-(-horizon // period) if mode == "time" else 8)
         self.observation_space = base.observation_space
         self.action_space = base.action_space
-        self.step_size = getattr(base, "step_size", None)
         self._schedule = self.sample_tasks(1, "train", 0)[0]
         self._index = 0
         self._t = 0

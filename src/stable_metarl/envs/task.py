@@ -64,6 +64,23 @@ class EnvSymmetry:
             )
 
 
+class TaskHolder:
+    """The current task of a meta-env: ``set_task`` validates (``validate_task``) then stores it."""
+
+    _task: Task
+
+    def validate_task(self, task: Task) -> None:
+        raise NotImplementedError
+
+    def set_task(self, task: Task) -> None:
+        self.validate_task(task)
+        self._task = task
+
+    @property
+    def task(self) -> Task:
+        return self._task
+
+
 def split_rng(seed: int, split: str) -> np.random.Generator:
     """A private generator per (seed, split): task sampling never touches global RNGs."""
     if split not in _SPLIT_STREAM:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from stable_metarl.envs.task import EnvSymmetry, Task, split_rng
+from stable_metarl.envs.task import EnvSymmetry, Task, TaskHolder, split_rng
 from stable_metarl.symmetry import Representation, cyclic, dihedral
 from stable_metarl.symmetry.group import FiniteGroup
 
@@ -31,7 +31,7 @@ def toy_step(
     return x_new, -np.where(family == VELOCITY, vel_err, goal_err)
 
 
-class ToyMetaEnv(gym.Env):
+class ToyMetaEnv(TaskHolder, gym.Env):
     """A point in R^d with goal (and optionally velocity) tasks.
 
     Subclasses define the task distribution (``_sample_targets``) and the symmetry.
@@ -61,14 +61,6 @@ class ToyMetaEnv(gym.Env):
 
     def _sample_target(self, family: int, split: str, rng: np.random.Generator) -> np.ndarray:
         raise NotImplementedError
-
-    def set_task(self, task: Task) -> None:
-        self.validate_task(task)
-        self._task = task
-
-    @property
-    def task(self) -> Task:
-        return self._task
 
     def validate_task(self, task: Task) -> None:
         if task.family not in self.families:

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from stable_metarl.envs.task import EnvSymmetry
 from stable_metarl.symmetry import Representation, cluster_permutation, direct_sum, trivial_group
 from stable_metarl.symmetry.group import FiniteGroup
@@ -51,10 +49,6 @@ class AgentSpaces:
     def orbit_latent(self) -> Representation:
         """Means of the |G| clusters of one orbit: regular (x) J (cluster l <-> element h_l)."""
         return Representation.regular(self.group).kron(self.latent)
-
-    def cluster_matrices(self) -> np.ndarray:
-        """P_g for all g, (|G|, K, K)."""
-        return self.clusters.matrices
 
 
 def build_spaces(

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from stable_metarl.symmetry.representation import Representation, _check_same_group
+from stable_metarl.symmetry.representation import Representation, check_same_group
 
 _NULL_TOL = 1e-9
 _CACHE: dict[tuple[str, str], torch.Tensor] = {}
@@ -19,7 +19,7 @@ _CACHE: dict[tuple[str, str], torch.Tensor] = {}
 
 def intertwiner_basis(rho_in: Representation, rho_out: Representation) -> torch.Tensor:
     """Orthonormal basis of Hom_G(rho_in, rho_out), float64 tensor of shape (r, d_out, d_in)."""
-    _check_same_group(rho_in, rho_out, "intertwiner_basis")
+    check_same_group(rho_in, rho_out, "intertwiner_basis")
     key = (rho_in.key, rho_out.key)
     cached = _CACHE.get(key)
     if cached is not None:

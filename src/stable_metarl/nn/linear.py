@@ -9,7 +9,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from stable_metarl.nn.basis import intertwiner_basis
-from stable_metarl.symmetry.representation import Representation, _check_same_group
+from stable_metarl.symmetry.representation import Representation, check_same_group
 
 
 class EquivariantWeight(nn.Module):
@@ -34,7 +34,7 @@ class EquivariantWeight(nn.Module):
         ensemble: int | None = None,
     ) -> None:
         super().__init__()
-        _check_same_group(rho_in, rho_out, "EquivariantWeight")
+        check_same_group(rho_in, rho_out, "EquivariantWeight")
         self.rho_in, self.rho_out = rho_in, rho_out
         self.ensemble = ensemble
         lead = () if ensemble is None else (ensemble,)

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from stable_metarl.symmetry.group import FiniteGroup, matrix_key
+from stable_metarl.symmetry.group import FiniteGroup
 
 _TOL = 1e-8
 
@@ -132,7 +132,7 @@ class Representation:
         return Representation(self.group, np.abs(self.matrices), name=f"abs({self.name})", blocks=blocks)
 
     def kron(self, other: Representation) -> Representation:
-        _check_same_group(self, other, "kron")
+        check_same_group(self, other, "kron")
         mats = np.stack([np.kron(a, b) for a, b in zip(self.matrices, other.matrices, strict=True)])
         return Representation(self.group, mats, name=f"({self.name} x {other.name})")
 
@@ -166,7 +166,7 @@ def direct_sum(*reps: Representation) -> Representation:
     if not reps:
         raise ValueError("direct_sum needs at least one representation")
     for r in reps[1:]:
-        _check_same_group(reps[0], r, "direct_sum")
+        check_same_group(reps[0], r, "direct_sum")
     group = reps[0].group
     dims = [r.dim for r in reps]
     total = sum(dims)
@@ -188,11 +188,11 @@ def direct_sum(*reps: Representation) -> Representation:
 
 def character_inner_product(a: Representation, b: Representation) -> float:
     """(1/|G|) sum_g chi_a(g) chi_b(g): the dimension of Hom_G(a, b) for real representations."""
-    _check_same_group(a, b, "character_inner_product")
+    check_same_group(a, b, "character_inner_product")
     return float(np.mean(a.character() * b.character()))
 
 
-def _check_same_group(a: Representation, b: Representation, what: str) -> None:
+def check_same_group(a: Representation, b: Representation, what: str) -> None:
     if not a.group.same_as(b.group):
         raise ValueError(
             f"{what}: representation {a.name!r} is of group {a.group.name!r} (order {a.group.order}) "
@@ -213,9 +213,3 @@ def _check_homomorphism(group: FiniteGroup, mats: np.ndarray, name: str) -> None
                 f"rho({group.element_name(a)}) @ rho({group.element_name(b)}) != "
                 f"rho({group.element_name(ab)})"
             )
-
-
-def same_matrices(a: Representation, b: Representation) -> bool:
-    return a.group.same_as(b.group) and all(
-        matrix_key(x) == matrix_key(y) for x, y in zip(a.matrices, b.matrices, strict=True)
-    )
