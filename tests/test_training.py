@@ -173,3 +173,14 @@ def test_one_epoch_on_mujoco(env_name, latent):
     record = exp.run_epoch()
     assert np.isfinite(record["eval/test_return"]) and exp.env_steps == 2 * 200
     assert exp.agent.spaces.group.order == (4 if env_name == "ant-goal" else 1)
+
+
+def test_oracle_encodings_are_the_true_task_and_survive_relabeling():
+    exp = Experiment(tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none"}))
+    exp.run_epoch()
+    n = exp.replay.size
+    goals = torch.tensor([exp.train_tasks[i].target[0] for i in exp.replay.task_id[:n]], dtype=torch.float32)
+    expected = torch.stack([torch.ones(n), 0.2 * goals], -1)[:, None].expand(n, exp.replay.horizon + 1, 2)
+    assert torch.allclose(exp.replay.enc[:n], expected)
+    exp.agent.relabel_buffer(exp.replay)
+    assert torch.allclose(exp.replay.enc[:n], expected)

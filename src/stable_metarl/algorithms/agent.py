@@ -72,6 +72,11 @@ class StableAgent(nn.Module):
     def policy(self) -> Policy:
         return self.sac.policy
 
+    @property
+    def encodings_fixed(self) -> bool:
+        """Oracle encodings are the true task: the collector's values are final, never relabeled."""
+        return self.task_rep.mode == "oracle"
+
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
     def act(self, obs: torch.Tensor, enc: torch.Tensor, *, deterministic: bool) -> torch.Tensor:
@@ -148,6 +153,8 @@ class StableAgent(nn.Module):
     @torch.no_grad()
     def relabel_buffer(self, replay: EpisodicReplay, chunk_rows: int = 64) -> None:
         """Re-encode every stored step with the current encoder (CEMRL/STABLE relabeling)."""
+        if self.encodings_fixed:
+            return
         self.encoder.eval()
         H = replay.horizon
         for i in range(0, replay.size, chunk_rows):
@@ -158,7 +165,7 @@ class StableAgent(nn.Module):
 
     def sac_batch(self, replay: EpisodicReplay) -> SACBatch:
         rows, times = replay.sample_index(self.cfg.sac.batch_size)
-        if self.cfg.train.relabel == "buffer" or self.task_rep.mode == "oracle":
+        if self.cfg.train.relabel == "buffer" or self.encodings_fixed:
             enc, next_enc = replay.enc[rows, times], replay.enc[rows, times + 1]
         else:  # TIGR: encode this batch's contexts on the fly
             both = self.encodings_at(replay, rows, torch.stack([times, times + 1], dim=1))

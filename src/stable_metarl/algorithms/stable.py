@@ -105,7 +105,7 @@ class Experiment:
                 stats.update(self.agent.elbo_step(self.replay))
             times["elbo_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            if tr.relabel == "buffer" and tr.policy_input != "oracle":  # oracle encodings never change
+            if tr.relabel == "buffer":
                 self.agent.relabel_buffer(self.replay)
             times["relabel_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
