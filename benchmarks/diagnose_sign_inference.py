@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from stable_metarl.algorithms.collector import rollout
@@ -47,6 +48,38 @@ def implied_sign_accuracy(exp: Experiment, goals: torch.Tensor, t: int = 150) ->
     _, r_minus = exp.agent.decoder(torch.full((n, 1), -3.0), zeros, c, z)
     accuracy = (torch.sign(r_plus - r_minus) == torch.sign(goals)).float().mean().item()
     return accuracy, probs.max(-1).values.mean().item()
+
+
+def scripted_episodes(exp: Experiment) -> None:
+    """Episodes that move at full speed in a random direction for 5-60 steps, then stand: the
+    information about the goal's side is there, and a wrong side costs reconstruction."""
+    from stable_metarl.envs.toy import toy_step
+
+    rep, n, H = exp.replay, exp.replay.size, exp.replay.horizon
+    rng = torch.Generator().manual_seed(0)
+    direction = torch.where(torch.rand(n, generator=rng) < 0.5, -1.0, 1.0)
+    stop = torch.randint(5, 61, (n,), generator=rng)
+    act = torch.where(torch.arange(H)[None] < stop[:, None], direction[:, None], torch.tensor(0.0))
+    goals = np.array([[exp.train_tasks[i].target[0]] for i in rep.task_id[:n]])
+    x = np.zeros((n, 1))
+    for t in range(H):
+        a = act[:, t, None].numpy().astype(np.float64)
+        x_new, r = toy_step(x, a, np.zeros(n, dtype=np.int64), goals, exp.env.step_size)
+        rep.obs[:n, t], rep.act[:n, t] = torch.as_tensor(x).float(), torch.as_tensor(a).float()
+        rep.rew[:n, t], rep.next_obs[:n, t] = torch.as_tensor(r).float(), torch.as_tensor(x_new).float()
+        x = x_new
+
+
+@torch.no_grad()
+def latent_sign_agreement(exp: Experiment, goals: torch.Tensor) -> list[float]:
+    """Share of episodes whose most likely component's z has the majority sign, at t=20 and 100
+    (all training goals lie on one side, so a sign-consistent encoder scores 1.0)."""
+    n = exp.replay.size
+    post = exp.agent.posterior_at(exp.replay, torch.arange(n), torch.tensor([[20, 100]]).expand(n, 2))
+    best = post.probs.reshape(n, 2, -1).argmax(-1)
+    z = torch.gather(post.means.reshape(n, 2, -1), 2, best[..., None]).squeeze(-1)
+    frac = (z > 0).float().mean(0)
+    return torch.maximum(frac, 1 - frac).tolist()
 
 
 def supervised(exp: Experiment, steps: int) -> dict:
@@ -83,6 +116,9 @@ def main(argv=None) -> int:
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--supervised", action="store_true", help="the capacity check (see the docstring)")
+    parser.add_argument(
+        "--scripted", action="store_true", help="replace the data by scripted episodes that move, then stop"
+    )
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
     overrides = parse_overrides(args.overrides)
@@ -101,6 +137,8 @@ def main(argv=None) -> int:
             stochastic_first_action=False,
         )
         exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
+    if args.scripted:
+        scripted_episodes(exp)
     if args.supervised:
         out = supervised(exp, args.steps) | {"overrides": overrides, "episodes": exp.replay.size}
         atomic_write_text(RESULTS.with_name("diagnose_sign_supervised.json"), json.dumps(out, indent=2))
@@ -118,6 +156,7 @@ def main(argv=None) -> int:
                     "reconstruction": stats["elbo/reconstruction"],
                     "sign_accuracy": acc,
                     "max_component_prob": conf,
+                    "latent_sign_agreement_t20_100": latent_sign_agreement(exp, goals),
                     "elapsed_s": time.perf_counter() - t0,
                 }
             )

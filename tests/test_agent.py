@@ -48,9 +48,10 @@ def posterior_reps(sp):
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_encoder_equivariant(case):
+@pytest.mark.parametrize("tie_orbits", [False, True])
+def test_encoder_equivariant(case, tie_orbits):
     sp = spaces_for(case)
-    enc = MixtureEncoder(sp, 16).double()
+    enc = MixtureEncoder(sp, 16, tie_orbits=tie_orbits).double()
     randomise(enc)
     windows = torch.randn(6, 5, sp.transition.dim, dtype=torch.float64)
 
@@ -59,6 +60,15 @@ def test_encoder_equivariant(case):
         return post.probs.flatten(1), post.means.flatten(1), post.vars.flatten(1)
 
     assert equivariance_error(fn, [sp.transition], posterior_reps(sp), [windows]) < 1e-10
+    if tie_orbits:  # every cluster of an orbit holds the group image of one mean and variance
+        post = enc(windows)
+        G = sp.group.order
+        for j in range(sp.num_orbits):
+            base_m, base_v = post.means[:, :, j * G], post.vars[:, :, j * G]
+            for l in range(G):
+                J = torch.tensor(sp.latent.matrices[l])
+                assert torch.allclose(post.means[:, :, j * G + l], base_m @ J.T, atol=1e-12)
+                assert torch.allclose(post.vars[:, :, j * G + l], base_v @ J.abs().T, atol=1e-12)
 
 
 @pytest.mark.parametrize("case", CASES)

@@ -176,3 +176,38 @@ def test_non_permutation_hidden_rep_rejected():
     with pytest.raises(ValueError, match="signed permutation"):
         c3 = cyclic(3)  # rotation by 120° is not a signed permutation
         TanhGaussianHead(regular_hidden(c3, 9), Representation.defining(c3))
+
+
+@pytest.mark.parametrize("name", ["C2", "D4", "C2xC3"])
+@pytest.mark.parametrize("ensemble", [None, 3])
+def test_expanded_weight_is_the_tiled_basis_combination(name, ensemble):
+    """Both expansion paths (gather for disjoint-support bases, matmul otherwise) give exactly
+    W[(o,a),(i,b)] = sum_r theta[o,i,r] B_r[a,b] for every block pair."""
+    from stable_metarl.nn.basis import intertwiner_basis
+    from stable_metarl.nn.linear import EquivariantWeight
+
+    torch.manual_seed(0)
+    group = GROUPS[name]()
+    reps = reps_for(group)
+    hidden = regular_hidden(group, 3 * group.order)
+    for rin, rout in [(hidden, hidden), (reps["sum"], hidden), (hidden, reps["defining"])]:
+        ew = EquivariantWeight(rin, rout, ensemble=ensemble).double()
+        randomise(ew)
+        w, _ = ew()
+        lead = () if ensemble is None else (ensemble,)
+        expected = torch.zeros(*lead, rout.dim, rin.dim, dtype=torch.float64)
+        row = 0
+        for j, (b_out, m_out) in enumerate(rout.blocks):
+            col = 0
+            for i, (b_in, m_in) in enumerate(rin.blocks):
+                basis = intertwiner_basis(b_in, b_out)
+                if basis.shape[0]:
+                    coef = getattr(ew, f"coef_{i}_{j}")
+                    blk = torch.einsum("...oir,rab->...oaib", coef, basis)
+                    expected[..., row : row + m_out * b_out.dim, col : col + m_in * b_in.dim] = blk.reshape(
+                        *lead, m_out * b_out.dim, m_in * b_in.dim
+                    )
+                col += m_in * b_in.dim
+            row += m_out * b_out.dim
+        assert torch.allclose(w, expected, atol=1e-12, rtol=0)
+    assert any(ew._gather for ew in [EquivariantWeight(hidden, hidden)]), "regular -> regular uses the gather path"

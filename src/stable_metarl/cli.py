@@ -2,6 +2,7 @@
 
 stable-metarl train --preset toy1d [--run-dir DIR] [--resume] [key=value ...]
 stable-metarl eval RUN_DIR
+stable-metarl sweep --preset toy1d --space toy1d_report --sampler tpe --trials 16 --seeds 2 [key=value ...]
 stable-metarl demo            # short Toy1D run, prints where its report is
 """
 
@@ -53,6 +54,42 @@ def _report(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from stable_metarl.sweep.space import load_space, resolve_space_path
+    from stable_metarl.sweep.study import SweepSpec, run_sweep
+
+    base = apply_overrides(load_preset(args.preset), parse_overrides(args.overrides)).validate()
+    params = load_space(resolve_space_path(args.space), base)  # every error before any trial runs
+    sweep_dir = Path(args.sweep_dir or f"sweeps/{args.preset}-{Path(args.space).stem}")
+    seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
+    spec = SweepSpec(
+        base,
+        params,
+        sweep_dir,
+        sampler=args.sampler,
+        trials=args.trials,
+        seeds=seeds,
+        storage=args.storage,
+        workers=args.workers,
+        study_name=args.study_name or sweep_dir.name,
+        split=args.objective,
+        pruner=args.pruner,
+    )
+    if args.backend == "ray":
+        from stable_metarl.sweep.ray_backend import run_ray_sweep
+
+        summary = run_ray_sweep(spec, address=args.ray_address, cpus=args.workers)
+    else:
+        summary = run_sweep(spec)
+    best = summary.get("best")
+    print(f"sweep directory: {sweep_dir}")
+    if best:
+        print(f"best: {json.dumps(best, default=str)}")
+    if (sweep_dir / "trials.md").exists():
+        print((sweep_dir / "trials.md").read_text())
+    return 0
+
+
 def _demo(args) -> int:
     args.preset, args.resume, args.quiet = "toy1d", False, False
     args.overrides = [f"{k}={v}" for k, v in DEMO_OVERRIDES.items()] + list(args.overrides)
@@ -81,6 +118,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run_dirs", nargs="+")
     p.add_argument("--out", help="output folder (default: RUN_DIR/report of the first run)")
     p.set_defaults(fn=_report)
+    p = sub.add_parser("sweep", help="hyperparameter search (Optuna; resumable; local workers or Ray)")
+    p.add_argument("--preset", default="toy1d")
+    p.add_argument("--space", default="toy1d_report", help="search space YAML path or shipped name")
+    p.add_argument("--sampler", default="tpe", choices=["grid", "random", "tpe"])
+    p.add_argument("--trials", type=int, default=16)
+    p.add_argument("--seeds", type=int, default=2, help="seeds per trial")
+    p.add_argument("--seed-offset", type=int, default=0, help="first seed")
+    p.add_argument("--storage", help="SQLAlchemy URL (e.g. postgresql+psycopg://...) or journal:PATH")
+    p.add_argument("--workers", type=int, default=1, help="parallel local workers (or Ray CPUs)")
+    p.add_argument("--backend", default="local", choices=["local", "ray"])
+    p.add_argument("--ray-address", help="an existing Ray cluster (default: start a local Ray)")
+    p.add_argument("--sweep-dir")
+    p.add_argument("--study-name")
+    p.add_argument("--objective", default="ood", choices=["ood", "test", "both"])
+    p.add_argument("--pruner", default="median", choices=["median", "none"])
+    p.add_argument("overrides", nargs="*", help="key=value overrides of the preset (e.g. train.epochs=20)")
+    p.set_defaults(fn=_sweep)
     p = sub.add_parser("demo", help="a short Toy1D training run")
     p.add_argument("--run-dir")
     p.add_argument("overrides", nargs="*")
@@ -90,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--resume needs --run-dir")
     try:
         return args.fn(args)
-    except (ConfigError, FileNotFoundError) as err:
+    except (ConfigError, FileNotFoundError) as err:  # one line naming the key or file
         print(f"error: {err}", file=sys.stderr)
         return 2
 

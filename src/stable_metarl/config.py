@@ -44,9 +44,17 @@ class EncoderConfig:
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
     latent_dim: int = 1  #: n, dimension of z
-    decoder_hidden: int = 64  #: width of the state and reward decoders
+    #: orbit-tied mixture components: z of cluster h_l is J_{h_l} times one invariant mean per orbit,
+    #: so the side (rotation) of the task is inferred by the cluster probabilities alone
+    tie_orbits: bool = False
+    decoder_hidden: int = 64
+    #: the decoders see states and predict states and rewards in the input-scaled units too
+    scale_decoder: bool = False  #: width of the state and reward decoders
     #: which transitions the decoders reconstruct: "last" | "window" | "episode" (random steps of the
-    #: episode so far; for stationary tasks it keeps the early, informative steps in the ELBO)
+    #: episode so far; for stationary tasks it keeps the early, informative steps in the ELBO) |
+    #: "trajectory" (random steps of the whole episode, future included, as in VariBAD: the belief
+    #: at step t must already predict where the rewards will be, which is what makes an
+    #: equivariant encoder commit to the goal's side early; stationary tasks only)
     decode: str = "episode"
     lr: float = 1e-3  #: encoder/decoder learning rate (one of the report's key parameters)
     batch_size: int = 256  #: windows per ELBO step
@@ -108,7 +116,7 @@ class ExperimentConfig:
     def validate(self) -> ExperimentConfig:
         choices = {
             "env.group": (self.env.group, ("declared", "trivial")),
-            "encoder.decode": (self.encoder.decode, ("last", "window", "episode")),
+            "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory")),
             "encoder.context": (self.encoder.context, ("episode", "window")),
             "train.relabel": (self.train.relabel, ("buffer", "batch")),
             "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid", "oracle")),

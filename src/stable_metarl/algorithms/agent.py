@@ -38,12 +38,21 @@ class StableAgent(nn.Module):
             equivariant=cfg.env.group == "declared",
         )
         self.encoder = MixtureEncoder(
-            self.spaces, enc.hidden, state_scale=enc.state_input_scale, reward_scale=enc.reward_input_scale
+            self.spaces,
+            enc.hidden,
+            state_scale=enc.state_input_scale,
+            reward_scale=enc.reward_input_scale,
+            tie_orbits=enc.tie_orbits,
         )
         self.prior = SymmetricPrior(
             self.spaces, sigma=enc.prior_sigma, grid_range=enc.prior_range, learn=enc.learn_prior
         )
-        self.decoder = TransitionDecoder(self.spaces, enc.decoder_hidden)
+        self.decoder = TransitionDecoder(
+            self.spaces,
+            enc.decoder_hidden,
+            state_scale=enc.state_input_scale if enc.scale_decoder else 1.0,
+            reward_scale=enc.reward_input_scale if enc.scale_decoder else 1.0,
+        )
         self.task_rep = TaskRepresentation(
             self.spaces,
             cfg.train.policy_input,
@@ -91,9 +100,11 @@ class StableAgent(nn.Module):
             idx = times[:, None]
         elif mode == "window":
             idx = times[:, None] + torch.arange(-T + 1, 1)[None]
-        else:  # "episode": any step of the episode so far (stationary tasks)
+        elif mode == "episode":  # any step of the episode so far (stationary tasks)
             frac = torch.rand(times.shape[0], T)
             idx = (frac * (times[:, None] + 1).float()).long()
+        else:  # "trajectory": any step of the whole episode, past or future (VariBAD)
+            idx = torch.randint(0, replay.horizon, (times.shape[0], T))
         r = rows[:, None].expand_as(idx)
         valid = idx >= 0
         t = idx.clamp_min(0)

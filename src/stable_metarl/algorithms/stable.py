@@ -26,6 +26,7 @@ from stable_metarl.algorithms.checkpoint import load_checkpoint, save_checkpoint
 from stable_metarl.algorithms.collector import rollout
 from stable_metarl.config import ConfigError, ExperimentConfig, config_from_dict
 from stable_metarl.envs import make_env
+from stable_metarl.envs.nonstationary import NonStationaryEnv
 from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.eval.metrics import stability
 from stable_metarl.replay import EpisodicReplay
@@ -64,6 +65,11 @@ class Experiment:
             torch.set_num_threads(tr.threads)
         torch.manual_seed(tr.seed)
         self.env = make_env(cfg.env.name)
+        if isinstance(self.env, NonStationaryEnv) and cfg.encoder.decode in ("episode", "trajectory"):
+            raise ConfigError(
+                f"encoder.decode={cfg.encoder.decode!r} assumes one task per episode, but env.name="
+                f"{cfg.env.name!r} changes the task inside it: use 'window' or 'last'"
+            )
         self.agent = StableAgent(cfg, self.env.symmetry)
         self.rng = np.random.default_rng(tr.seed)
         self.train_tasks = self.env.sample_tasks(cfg.env.num_train_tasks, "train", tr.seed)
@@ -199,8 +205,84 @@ def _summary_markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+class TrainingRun:
+    """One run directory being trained, an epoch at a time (``train`` loops it; sweeps step
+    several seeds in lockstep so that they can report and be pruned together).
+
+    The run directory holds config.yaml, metrics.jsonl, TensorBoard events, checkpoints/last.pt
+    and, after ``finish``, summary.json and summary.md. With ``resume`` the run continues from
+    its checkpoint and the metrics written after it are dropped.
+    """
+
+    def __init__(self, cfg: ExperimentConfig | None, run_dir: str | Path, *, resume: bool = False) -> None:
+        self.run_dir = Path(run_dir)
+        self.ckpt = self.run_dir / "checkpoints" / "last.pt"
+        if resume:
+            if not self.ckpt.exists():
+                raise FileNotFoundError(f"--resume: no checkpoint at {self.ckpt}")
+            cfg = config_from_dict(yaml.safe_load((self.run_dir / "config.yaml").read_text()))
+        assert cfg is not None, "a new run needs a config"
+        self.cfg = cfg
+        self.exp = Experiment(cfg)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.metrics_path = self.run_dir / "metrics.jsonl"
+        self.metrics: list[dict] = []
+        self.wall_before = 0.0
+        if resume:
+            state = load_checkpoint(self.ckpt)
+            self.exp.load_state_dict(state)
+            self.wall_before = float(state.get("wall_clock_s", 0.0))
+            self.metrics = _read_metrics(self.metrics_path, self.exp.epoch)  # drop epochs after the checkpoint
+            atomic_write_text(self.metrics_path, "".join(json.dumps(m) + "\n" for m in self.metrics))
+        else:
+            atomic_write_text(self.run_dir / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+            atomic_write_text(self.metrics_path, "")
+        self.writer = _tensorboard(self.run_dir)
+        self.start = time.perf_counter()
+
+    @property
+    def done(self) -> bool:
+        return self.exp.epoch >= self.cfg.train.epochs
+
+    def step(self) -> dict:
+        """Train one epoch, log it, checkpoint it; raises TrainingDiverged on a non-finite loss."""
+        exp = self.exp
+        try:
+            record = exp.run_epoch()
+        except NonFiniteLossError as err:
+            raise TrainingDiverged(
+                f"training diverged: {err} in epoch {exp.epoch + 1}; the last good checkpoint "
+                f"(epoch {exp.epoch}) is kept at {self.ckpt}"
+            ) from err
+        self.metrics.append(record)
+        with self.metrics_path.open("a") as f:
+            f.write(json.dumps(record) + "\n")
+        if self.writer is not None:
+            for k, v in record.items():
+                if isinstance(v, float | int) and k != "epoch":
+                    self.writer.add_scalar(k, v, record["epoch"])
+        if exp.epoch % self.cfg.train.checkpoint_interval == 0 or self.done:
+            state = exp.state_dict()
+            state["wall_clock_s"] = self.wall_before + time.perf_counter() - self.start
+            save_checkpoint(self.ckpt, state)
+        return record
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+    def finish(self) -> TrainResult:
+        """Write summary.json / summary.md of the epochs run so far."""
+        self.close()
+        summary = summarize(self.cfg, self.metrics, self.wall_before + time.perf_counter() - self.start)
+        atomic_write_text(self.run_dir / "summary.json", json.dumps(summary, indent=2))
+        atomic_write_text(self.run_dir / "summary.md", _summary_markdown(summary))
+        return TrainResult(self.run_dir, summary)
+
+
 def train(
-    cfg: ExperimentConfig,
+    cfg: ExperimentConfig | None,
     run_dir: str | Path,
     *,
     resume: bool = False,
@@ -208,51 +290,13 @@ def train(
     stop_after_epochs: int | None = None,
 ) -> TrainResult:
     """Train (or continue with ``resume``) in ``run_dir``. ``stop_after_epochs`` ends early, as a kill would."""
-    run_dir = Path(run_dir)
-    ckpt = run_dir / "checkpoints" / "last.pt"
-    if resume:
-        if not ckpt.exists():
-            raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
-        cfg = config_from_dict(yaml.safe_load((run_dir / "config.yaml").read_text()))
-    exp = Experiment(cfg)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    metrics_path = run_dir / "metrics.jsonl"
-    metrics: list[dict] = []
-    wall_before = 0.0
-    if resume:
-        state = load_checkpoint(ckpt)
-        exp.load_state_dict(state)
-        wall_before = float(state.get("wall_clock_s", 0.0))
-        metrics = _read_metrics(metrics_path, exp.epoch)  # drop epochs after the checkpoint
-        atomic_write_text(metrics_path, "".join(json.dumps(m) + "\n" for m in metrics))
-    else:
-        atomic_write_text(run_dir / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
-        atomic_write_text(metrics_path, "")
-    writer = _tensorboard(run_dir)
-    start = time.perf_counter()
-    bar = _progress(cfg.train.epochs, exp.epoch, progress)
+    run = TrainingRun(cfg, run_dir, resume=resume)
+    bar = _progress(run.cfg.train.epochs, run.exp.epoch, progress)
     try:
-        while exp.epoch < cfg.train.epochs:
-            if stop_after_epochs is not None and exp.epoch >= stop_after_epochs:
+        while not run.done:
+            if stop_after_epochs is not None and run.exp.epoch >= stop_after_epochs:
                 break
-            try:
-                record = exp.run_epoch()
-            except NonFiniteLossError as err:
-                raise TrainingDiverged(
-                    f"training diverged: {err} in epoch {exp.epoch + 1}; the last good checkpoint "
-                    f"(epoch {exp.epoch}) is kept at {ckpt}"
-                ) from err
-            metrics.append(record)
-            with metrics_path.open("a") as f:
-                f.write(json.dumps(record) + "\n")
-            if writer is not None:
-                for k, v in record.items():
-                    if isinstance(v, float | int) and k != "epoch":
-                        writer.add_scalar(k, v, record["epoch"])
-            if exp.epoch % cfg.train.checkpoint_interval == 0 or exp.epoch == cfg.train.epochs:
-                state = exp.state_dict()
-                state["wall_clock_s"] = wall_before + time.perf_counter() - start
-                save_checkpoint(ckpt, state)
+            record = run.step()
             if bar is not None:
                 bar.update(1)
                 if "eval/test_score" in record:
@@ -260,12 +304,8 @@ def train(
     finally:
         if bar is not None:
             bar.close()
-        if writer is not None:
-            writer.close()
-    summary = summarize(cfg, metrics, wall_before + time.perf_counter() - start)
-    atomic_write_text(run_dir / "summary.json", json.dumps(summary, indent=2))
-    atomic_write_text(run_dir / "summary.md", _summary_markdown(summary))
-    return TrainResult(run_dir, summary)
+        run.close()
+    return run.finish()
 
 
 def load_experiment(run_dir: str | Path) -> Experiment:

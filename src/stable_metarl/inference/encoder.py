@@ -43,7 +43,13 @@ class MixtureEncoder(nn.Module):
     """
 
     def __init__(
-        self, spaces: AgentSpaces, hidden: int, *, state_scale: float = 1.0, reward_scale: float = 1.0
+        self,
+        spaces: AgentSpaces,
+        hidden: int,
+        *,
+        state_scale: float = 1.0,
+        reward_scale: float = 1.0,
+        tie_orbits: bool = False,
     ) -> None:
         super().__init__()
         self.spaces = spaces
@@ -65,9 +71,24 @@ class MixtureEncoder(nn.Module):
         C, O = spaces.num_channels, spaces.num_orbits
         # logits: C copies of P (channel invariant, cluster permuted)
         self.logits = EquivariantLinear(h_rep, spaces.clusters.copies(C))
-        # one head per (channel, orbit): means in regular (x) J, variances in regular (x) abs(J)
-        self.means = EquivariantLinear(h_rep, spaces.orbit_latent.copies(C * O))
-        self.raw_vars = EquivariantLinear(h_rep, spaces.orbit_latent.abs().copies(C * O))
+        self.tie_orbits = tie_orbits
+        if tie_orbits:
+            # Orbit-tied components: one invariant (mean, variance) per (channel, orbit), and the
+            # cluster of element h_l gets J_{h_l} mean. Mirror hypotheses are then always both
+            # present, and which one holds is decided by the cluster logits alone: a wrong side
+            # is corrected by moving probability, not by dragging z through 0 (a double well).
+            # This is a subspace of the untied equivariant heads, so still equivariant.
+            n = spaces.latent.dim
+            self.means = EquivariantLinear(h_rep, spaces.trivial.copies(C * O * n))
+            self.raw_vars = EquivariantLinear(h_rep, spaces.trivial.copies(C * O * n))
+            self.register_buffer("orbit_j", torch.tensor(spaces.latent.matrices, dtype=torch.float32), persistent=False)
+            self.register_buffer(
+                "orbit_abs_j", torch.tensor(spaces.latent.abs().matrices, dtype=torch.float32), persistent=False
+            )
+        else:
+            # one head per (channel, orbit): means in regular (x) J, variances in regular (x) abs(J)
+            self.means = EquivariantLinear(h_rep, spaces.orbit_latent.copies(C * O))
+            self.raw_vars = EquivariantLinear(h_rep, spaces.orbit_latent.abs().copies(C * O))
 
     @property
     def hidden_dim(self) -> int:
@@ -78,6 +99,14 @@ class MixtureEncoder(nn.Module):
         lead = h.shape[:-1]
         C, K, n = self.spaces.num_channels, self.spaces.num_clusters, self.spaces.latent.dim
         probs = F.softmax(self.logits(h), dim=-1).reshape(*lead, C, K)
+        if self.tie_orbits:
+            O = self.spaces.num_orbits
+            base_mean = self.means(h).reshape(*lead, C, O, n)
+            base_var = F.softplus(self.raw_vars(h)).reshape(*lead, C, O, n) + MIN_VARIANCE
+            j, abs_j = self.orbit_j.to(h.dtype), self.orbit_abs_j.to(h.dtype)
+            means = torch.einsum("lij,...oj->...oli", j, base_mean).reshape(*lead, C, K, n)
+            variances = torch.einsum("lij,...oj->...oli", abs_j, base_var).reshape(*lead, C, K, n)
+            return Posterior(probs, means, variances)
         # orbit j, element l, latent i: index ((c * O + j) * |G| + l) * n + i == (c * K + k) * n + i
         means = self.means(h).reshape(*lead, C, K, n)
         variances = F.softplus(self.raw_vars(h)).reshape(*lead, C, K, n) + MIN_VARIANCE

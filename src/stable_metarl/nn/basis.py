@@ -4,6 +4,11 @@ It suffices to impose the constraint on the generators. Row-major vec(W) gives
     vec(rho_out W) = (rho_out ⊗ I) vec(W),  vec(W rho_in) = (I ⊗ rho_in^T) vec(W),
 so the basis is the nullspace of the stacked (rho_out(s) ⊗ I − I ⊗ rho_in(s)^T), solved by a
 float64 SVD. Bases are orthonormal in the Frobenius inner product and cached per pair.
+
+Between permutation and signed-permutation representations (regular hidden layers) the space
+has a basis of disjoint-support matrices: one (signed) indicator per orbit of the entries. The
+reduced row echelon form of any basis recovers it; we return that one when it exists, because
+layers can then expand their weights by a gather instead of a matmul and a transpose.
 """
 
 from __future__ import annotations
@@ -36,9 +41,35 @@ def intertwiner_basis(rho_in: Representation, rho_out: Representation) -> torch.
         null = vt[rank:]
     else:  # trivial group: every matrix intertwines
         null = np.eye(d_out * d_in)
+    sparse = _disjoint_support_basis(null)
+    if sparse is not None:
+        null = sparse
     basis = torch.from_numpy(np.ascontiguousarray(null.reshape(-1, d_out, d_in)))
     _CACHE[key] = basis
     return basis
+
+
+def _disjoint_support_basis(null: np.ndarray) -> np.ndarray | None:
+    """Rows of the reduced row echelon form of ``null`` (r, n), normalised, if their supports are
+    disjoint; else None."""
+    m = null.copy()
+    r, n = m.shape
+    row = 0
+    for col in range(n):
+        if row == r:
+            break
+        pivot = row + int(np.argmax(np.abs(m[row:, col])))
+        if abs(m[pivot, col]) < 1e-9:
+            continue
+        m[[row, pivot]] = m[[pivot, row]]
+        m[row] /= m[row, col]
+        others = np.arange(r) != row
+        m[others] -= np.outer(m[others, col], m[row])
+        row += 1
+    m[np.abs(m) < 1e-9] = 0.0
+    if r == 0 or np.count_nonzero(m, axis=0).max() > 1:
+        return None
+    return m / np.linalg.norm(m, axis=1, keepdims=True)
 
 
 def clear_basis_cache() -> None:

@@ -21,6 +21,12 @@ class EquivariantWeight(nn.Module):
     basis of the whole space. With ``ensemble=E`` every tensor gets a leading axis of E
     independent members (used for the twin critics).
 
+    When every entry of the block is covered by at most one basis element (true for the
+    regular, permutation and signed-permutation representations that hidden layers use), the
+    block is one gather of the coefficients straight into the final layout, times a fixed
+    (d_out, d_in) pattern of basis values. This avoids the copy-major transpose, whose tiny
+    contiguous runs (d_in floats) made it the most expensive op of a training step.
+
     Expanded tensors are cached while parameters are unchanged and no graph is being built
     (eval, acting, target networks); in training they are rebuilt once per forward.
     """
@@ -43,6 +49,8 @@ class EquivariantWeight(nn.Module):
         # never degrade them; they are cast per (device, dtype) on use.
         self._bases: dict[str, torch.Tensor] = {}
         self._cast: dict[tuple, torch.Tensor] = {}
+        self._gather: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}  # name -> (which r, value) per (a, b)
+        self._gather_index: dict[tuple, torch.Tensor] = {}
         # Match nn.Linear's entry variance 1/(3 fan_in) in expectation (SPEC §2: same scale).
         target_var = 1.0 / (3.0 * rho_in.dim)
         for j, (b_out, m_out) in enumerate(rho_out.blocks):
@@ -52,6 +60,9 @@ class EquivariantWeight(nn.Module):
                     continue
                 name = f"{i}_{j}"
                 self._bases[name] = basis
+                sparse = _disjoint_support(basis)
+                if sparse is not None:
+                    self._gather[name] = sparse
                 std = math.sqrt(target_var * b_out.dim * b_in.dim / basis.shape[0])
                 coef = torch.randn(*lead, m_out, m_in, basis.shape[0], dtype=torch.float64) * std
                 self.register_parameter(f"coef_{name}", nn.Parameter(coef.float()))
@@ -71,13 +82,27 @@ class EquivariantWeight(nn.Module):
         self._cache: tuple[tuple, torch.Tensor, torch.Tensor | None] | None = None
 
     # ------------------------------------------------------------------ expansion
-    def _basis(self, name: str, like: torch.Tensor) -> torch.Tensor:
+    def _basis(self, name: str, like: torch.Tensor, source: torch.Tensor | None = None) -> torch.Tensor:
         key = (name, like.device, like.dtype)
         out = self._cast.get(key)
         if out is None:
-            out = self._bases[name].to(device=like.device, dtype=like.dtype)
+            out = (self._bases[name] if source is None else source).to(device=like.device, dtype=like.dtype)
             self._cast[key] = out
         return out
+
+    def _flat_index(self, name: str, coef: torch.Tensor, which: torch.Tensor) -> torch.Tensor:
+        """Index into coef.flatten() of every entry of the block, in the ([E,] o, a, i, b) layout."""
+        key = (name, tuple(coef.shape), coef.device)
+        index = self._gather_index.get(key)
+        if index is None:
+            *lead, m_out, m_in, r = coef.shape
+            o = torch.arange(m_out)[:, None, None, None]
+            i = torch.arange(m_in)[None, None, :, None]
+            per_member = (o * m_in + i) * r + which[None, :, None, :]  # (m_out, d_out, m_in, d_in)
+            members = torch.arange(lead[0] if lead else 1).reshape(-1, 1, 1, 1, 1) * (m_out * m_in * r)
+            index = (members + per_member).reshape(*lead, -1).to(coef.device)
+            self._gather_index[key] = index
+        return index
 
     def _expand_weight(self) -> torch.Tensor:
         lead = () if self.ensemble is None else (self.ensemble,)
@@ -104,8 +129,15 @@ class EquivariantWeight(nn.Module):
 
     def _pair_block(self, i: int, j: int, name: str, lead: tuple) -> torch.Tensor:
         coef = getattr(self, f"coef_{name}")
-        basis = self._basis(name, coef)
         m_out, m_in, r = coef.shape[-3:]
+        if name in self._gather:
+            which, value = self._gather[name]
+            d_out, d_in = which.shape
+            index = self._flat_index(name, coef, which)
+            values = self._basis(f"gather_{name}", coef, value)
+            w = torch.take(coef, index).view(*lead, m_out, d_out, m_in, d_in) * values[:, None, :]
+            return w.reshape(*lead, m_out * d_out, m_in * d_in)
+        basis = self._basis(name, coef)
         d_out, d_in = basis.shape[1], basis.shape[2]
         # one matmul (m_out m_in, r) @ (r, d_out d_in), then the copy-major layout
         flat = coef.reshape(*lead, m_out * m_in, r) @ basis.reshape(r, d_out * d_in)
@@ -149,7 +181,18 @@ class EquivariantWeight(nn.Module):
 
     def _apply(self, fn, recurse=True):  # .to(), .double(), .cuda() invalidate the cache
         self._cache = None
+        self._gather_index.clear()
         return super()._apply(fn, recurse)
+
+
+def _disjoint_support(basis: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """(which basis element, its value) per entry (d_out, d_in) if no entry has two, else None."""
+    nonzero = basis.abs() > 1e-12
+    if int(nonzero.sum(0).max()) > 1:
+        return None
+    which = basis.abs().argmax(0)
+    value = torch.gather(basis, 0, which[None]).squeeze(0)
+    return which, value
 
 
 class EquivariantLinear(nn.Module):
