@@ -210,4 +210,5 @@ def test_expanded_weight_is_the_tiled_basis_combination(name, ensemble):
                 col += m_in * b_in.dim
             row += m_out * b_out.dim
         assert torch.allclose(w, expected, atol=1e-12, rtol=0)
-    assert any(ew._gather for ew in [EquivariantWeight(hidden, hidden)]), "regular -> regular uses the gather path"
+    if group.order < 4:
+        assert EquivariantWeight(hidden, hidden)._gather, "small regular -> regular blocks use the gather path"

@@ -41,6 +41,8 @@ class EncoderConfig:
     hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
     state_input_scale: float = 0.1  #: states are multiplied by this before the GRU
     reward_input_scale: float = 0.1  #: rewards are multiplied by this before the GRU
+    #: the reward change r_t - r_{t-1} (an input of the GRU) is multiplied by this; 0 removes it
+    reward_change_scale: float = 0.0
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
     latent_dim: int = 1  #: n, dimension of z

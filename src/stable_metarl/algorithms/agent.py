@@ -42,6 +42,7 @@ class StableAgent(nn.Module):
             enc.hidden,
             state_scale=enc.state_input_scale,
             reward_scale=enc.reward_input_scale,
+            reward_change_scale=enc.reward_change_scale,
             tie_orbits=enc.tie_orbits,
         )
         self.prior = SymmetricPrior(

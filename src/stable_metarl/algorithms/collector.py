@@ -35,7 +35,7 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
     obs = torch.as_tensor(batched_env.reset(), dtype=torch.float32)
     B, H, T = batched_env.num_envs, batched_env.horizon, agent.cfg.encoder.window
     d, a_dim = obs.shape[1], agent.spaces.action.dim
-    context = torch.zeros(B, T, 2 * d + a_dim + 2)  # rolling window, zeros = before the episode start
+    context = torch.zeros(B, T, 2 * d + a_dim + 3)  # rolling window, zeros = before the episode start
     out_obs, out_act, out_rew, out_next = (
         torch.zeros(B, H, d),
         torch.zeros(B, H, a_dim),
@@ -73,7 +73,8 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
         next_obs = torch.as_tensor(next_obs, dtype=torch.float32)
         rew = torch.as_tensor(rew, dtype=torch.float32)
         out_obs[:, t], out_act[:, t], out_rew[:, t], out_next[:, t] = obs, action, rew, next_obs
-        step = torch.cat([obs, action, rew[:, None], next_obs, torch.ones(B, 1)], dim=-1)
+        r_prev = rew if t == 0 else out_rew[:, t - 1]  # the replay buffer's rule: no change at step 0
+        step = torch.cat([obs, action, rew[:, None], next_obs, torch.ones(B, 1), (rew - r_prev)[:, None]], dim=-1)
         if whole_episode:
             h = agent.encoder.step(step, h)
         else:

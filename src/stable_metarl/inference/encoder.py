@@ -39,7 +39,7 @@ class Posterior:
 class MixtureEncoder(nn.Module):
     """Window (B, T, transition.dim) -> Posterior.
 
-    The transition is (s, a, r, s', mask); masked (padded) steps are zeros with mask 0.
+    The transition is (s, a, r, s', mask, r - r_prev); masked (padded) steps are zeros with mask 0.
     """
 
     def __init__(
@@ -49,6 +49,7 @@ class MixtureEncoder(nn.Module):
         *,
         state_scale: float = 1.0,
         reward_scale: float = 1.0,
+        reward_change_scale: float = 1.0,
         tie_orbits: bool = False,
     ) -> None:
         super().__init__()
@@ -63,6 +64,9 @@ class MixtureEncoder(nn.Module):
                 torch.tensor([reward_scale]),
                 torch.full((d,), state_scale),
                 torch.ones(1),
+                # the reward change makes "did that step bring me closer?" a first-order input:
+                # with a dense reward it is where the task's side (sign, rotation) shows first
+                torch.tensor([reward_change_scale]),
             ]
         )
         self.register_buffer("input_scale", scale, persistent=False)

@@ -42,8 +42,8 @@ class AgentSpaces:
 
     @property
     def transition(self) -> Representation:
-        """(s, a, r, s', mask) fed to the encoder GRU: L + K + 1 + L + 1."""
-        return direct_sum(self.state, self.action, self.trivial, self.state, self.trivial)
+        """(s, a, r, s', mask, r - r_prev) fed to the encoder GRU: L + K + 1 + L + 1 + 1."""
+        return direct_sum(self.state, self.action, self.trivial, self.state, self.trivial, self.trivial)
 
     @property
     def orbit_latent(self) -> Representation:

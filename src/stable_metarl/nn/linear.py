@@ -12,6 +12,9 @@ from stable_metarl.nn.basis import intertwiner_basis
 from stable_metarl.symmetry.representation import Representation, check_same_group
 
 
+_GATHER_MAX_RUN = 4
+
+
 class EquivariantWeight(nn.Module):
     """Produces W: rho_in -> rho_out (and an invariant bias) from learned basis coefficients.
 
@@ -49,7 +52,8 @@ class EquivariantWeight(nn.Module):
         # never degrade them; they are cast per (device, dtype) on use.
         self._bases: dict[str, torch.Tensor] = {}
         self._cast: dict[tuple, torch.Tensor] = {}
-        self._gather: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}  # name -> (which r, value) per (a, b)
+        # name -> (which r, value) per entry (a, b), and the value if it is the same everywhere
+        self._gather: dict[str, tuple[torch.Tensor, torch.Tensor, float | None]] = {}
         self._gather_index: dict[tuple, torch.Tensor] = {}
         # Match nn.Linear's entry variance 1/(3 fan_in) in expectation (SPEC §2: same scale).
         target_var = 1.0 / (3.0 * rho_in.dim)
@@ -61,8 +65,12 @@ class EquivariantWeight(nn.Module):
                 name = f"{i}_{j}"
                 self._bases[name] = basis
                 sparse = _disjoint_support(basis)
-                if sparse is not None:
-                    self._gather[name] = sparse
+                # measured: the gather wins when the transpose's contiguous runs are short (C2's
+                # 2 floats), the matmul when they are long enough to copy fast (D4's 8)
+                if sparse is not None and b_in.dim < _GATHER_MAX_RUN:
+                    which, value = sparse
+                    same = bool(torch.all(value == value.flatten()[0]))
+                    self._gather[name] = (which, value, float(value.flatten()[0]) if same else None)
                 std = math.sqrt(target_var * b_out.dim * b_in.dim / basis.shape[0])
                 coef = torch.randn(*lead, m_out, m_in, basis.shape[0], dtype=torch.float64) * std
                 self.register_parameter(f"coef_{name}", nn.Parameter(coef.float()))
@@ -131,12 +139,16 @@ class EquivariantWeight(nn.Module):
         coef = getattr(self, f"coef_{name}")
         m_out, m_in, r = coef.shape[-3:]
         if name in self._gather:
-            which, value = self._gather[name]
+            which, value, uniform = self._gather[name]
             d_out, d_in = which.shape
             index = self._flat_index(name, coef, which)
-            values = self._basis(f"gather_{name}", coef, value)
-            w = torch.take(coef, index).view(*lead, m_out, d_out, m_in, d_in) * values[:, None, :]
-            return w.reshape(*lead, m_out * d_out, m_in * d_in)
+            w = torch.take(coef, index)
+            if uniform is not None:  # one value (orbit indicators of equal size): a scalar multiply
+                w = w * uniform
+            else:  # a contiguous full-size pattern: a broadcast over (.., 2, .., 2) views is slow
+                pattern = value[None, :, None, :].expand(m_out, d_out, m_in, d_in).reshape(-1)
+                w = w * self._basis(f"gather_{name}", coef, pattern)  # broadcasts over the ensemble axis
+            return w.view(*lead, m_out * d_out, m_in * d_in)
         basis = self._basis(name, coef)
         d_out, d_in = basis.shape[1], basis.shape[2]
         # one matmul (m_out m_in, r) @ (r, d_out d_in), then the copy-major layout

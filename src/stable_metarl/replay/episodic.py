@@ -30,7 +30,7 @@ class EpisodicReplay:
 
     @property
     def transition_dim(self) -> int:
-        return 2 * self.obs_dim + self.act_dim + 2
+        return 2 * self.obs_dim + self.act_dim + 3
 
     def add(self, obs, act, rew, next_obs, task_id, enc, noise=None) -> torch.Tensor:
         """Add B episodes (B, H, .); returns their row indices."""
@@ -45,17 +45,16 @@ class EpisodicReplay:
         return rows
 
     def transitions(self, rows: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
-        """(s, a, r, s', 1) at (rows, times), zero rows (mask 0) where times < 0: (..., D_tr)."""
+        """(s, a, r, s', 1, r - r_prev) at (rows, times), zero rows (mask 0) where times < 0: (..., D_tr).
+
+        r_prev is the previous step's reward of the same episode (none at its first step: 0 change).
+        """
         valid = times >= 0
         t = times.clamp_min(0)
+        r = self.rew[rows, t, None]
+        r_prev = torch.where(t[..., None] > 0, self.rew[rows, (t - 1).clamp_min(0), None], r)
         x = torch.cat(
-            [
-                self.obs[rows, t],
-                self.act[rows, t],
-                self.rew[rows, t, None],
-                self.next_obs[rows, t],
-                torch.ones_like(self.rew[rows, t, None]),
-            ],
+            [self.obs[rows, t], self.act[rows, t], r, self.next_obs[rows, t], torch.ones_like(r), r - r_prev],
             dim=-1,
         )
         return x * valid[..., None]
