@@ -182,7 +182,8 @@ def test_gaussian_kl_matches_monte_carlo():
     assert abs(mc - exact) / exact < 0.01
 
 
-def test_elbo_equals_brute_force_sum():
+@pytest.mark.parametrize("objective", ["elbo", "marginal"])
+def test_elbo_equals_brute_force_sum(objective):
     sp = spaces_for("toy1d-C2", channels=2)
     dec = TransitionDecoder(sp, 16).double()
     randomise(dec)
@@ -204,9 +205,10 @@ def test_elbo_equals_brute_force_sum():
         torch.tensor([[1, 1, 0, 1]] * B, dtype=torch.bool),
     )
     noise = torch.randn(B, C, K, n, dtype=torch.float64)
-    loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.3, beta_kl=0.7, scale=0.5, noise=noise)
+    loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.3, beta_kl=0.7, scale=0.5, noise=noise, objective=objective)
     total = 0.0
     for b in range(B):
+        per_component = []
         for c in range(C):
             for k in range(K):
                 z = post.means[b, c, k] + post.vars[b, c, k].sqrt() * noise[b, c, k]
@@ -221,11 +223,51 @@ def test_elbo_equals_brute_force_sum():
                     )
                 dec_loss = sum(errs) / len(errs)
                 kl = gaussian_kl(post.means[b, c, k], post.vars[b, c, k], pm[c, k], pv[c, k])
-                total = total + post.probs[b, c, k] * (dec_loss + 0.3 * kl)
+                per_component.append((post.probs[b, c, k], dec_loss + 0.3 * kl, len(errs)))
+        if objective == "elbo":
+            total = total + sum(q * loss_k for q, loss_k, _ in per_component)
+        else:  # -log sum_k q_k prod_d exp(-loss_kd), per decoded transition
+            n_dec = per_component[0][2]
+            total = total - torch.log(sum(q * torch.exp(-n_dec * loss_k) for q, loss_k, _ in per_component)) / n_dec
         p = post.probs[b].flatten()
         total = total + 0.7 * (p * p.log()).sum() + 0.7 * np.log(C * K)
     assert torch.allclose(loss, total / B, atol=1e-10)
     assert categorical_kl_to_uniform(torch.full((1, 2, 4), 1 / 8, dtype=torch.float64)).abs().item() < 1e-12
+
+
+def test_marginal_objective_corrects_a_confident_wrong_cluster():
+    """With q(wrong) = 0.999 the ELBO's gradient on the logits nearly vanishes; the marginal
+    objective's does not, and points toward the component that explains the data."""
+    sp = spaces_for("toy1d-C2", channels=1)
+    dec = TransitionDecoder(sp, 16).double()
+    randomise(dec)
+    torch.manual_seed(2)
+    B, D = 1, 8
+    from stable_metarl.inference import Posterior
+
+    s_, a_ = (torch.randn(B, D, 1, dtype=torch.float64) for _ in range(2))
+    means = torch.tensor([-3.0, 3.0, 1.0, -1.0], dtype=torch.float64).reshape(1, 1, 4, 1)
+    onehot = torch.ones(B, D, 1, dtype=torch.float64)
+    with torch.no_grad():  # the data are what component 0 predicts
+        s_next, r = dec(s_, a_, onehot, means[0, 0, 0].expand(B, D, 1))
+        errs = torch.stack(
+            [0.5 * ((dec(s_, a_, onehot, means[0, 0, k].expand(B, D, 1))[1] - r) ** 2).mean() for k in range(4)]
+        )
+    best = 0
+    assert errs[1:].min() > 0.05, "the components must be distinguishable"
+    tg = DecodeTargets(s_, a_, r, s_next, torch.ones(B, D, dtype=torch.bool))
+    grads = {}
+    for objective in ("elbo", "marginal"):
+        logits = torch.full((1, 1, 4), -4.0, dtype=torch.float64)
+        logits[0, 0, (best + 1) % 4] = 4.0  # confident in another component
+        logits.requires_grad_(True)
+        post = Posterior(torch.softmax(logits, -1), means, torch.full_like(means, 1e-4))
+        pm, pv = torch.zeros(1, 4, 1, dtype=torch.float64), torch.ones(1, 4, 1, dtype=torch.float64)
+        loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.0, beta_kl=0.0, objective=objective,
+                            noise=torch.zeros_like(means))  # fmt: skip
+        (grads[objective],) = torch.autograd.grad(loss, logits)
+    assert grads["marginal"][0, 0, best] < 0  # descent raises the best component
+    assert grads["marginal"][0, 0, best].abs() > 20 * grads["elbo"][0, 0, best].abs()
 
 
 def small_agent(**overrides):

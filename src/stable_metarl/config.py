@@ -58,6 +58,9 @@ class EncoderConfig:
     #: at step t must already predict where the rewards will be, which is what makes an
     #: equivariant encoder commit to the goal's side early; stationary tasks only)
     decode: str = "episode"
+    #: "elbo" (sum_k q(k) loss_k) or "marginal" (-log sum_k q(k) exp(-loss_k) over the decoded
+    #: transitions: a wrong but confident cluster assignment still gets a gradient)
+    objective: str = "elbo"
     lr: float = 1e-3  #: encoder/decoder learning rate (one of the report's key parameters)
     batch_size: int = 256  #: windows per ELBO step
     alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)
@@ -120,6 +123,7 @@ class ExperimentConfig:
             "env.group": (self.env.group, ("declared", "trivial")),
             "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory")),
             "encoder.context": (self.encoder.context, ("episode", "window")),
+            "encoder.objective": (self.encoder.objective, ("elbo", "marginal")),
             "train.relabel": (self.train.relabel, ("buffer", "batch")),
             "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid", "oracle")),
             "train.symmetry_breaking": (

@@ -147,6 +147,7 @@ class StableAgent(nn.Module):
             alpha_kl=enc.alpha_kl,
             beta_kl=enc.beta_kl,
             scale=enc.reward_loss_scale,
+            objective=enc.objective,
         )
         check_finite("elbo/loss", loss)
         self.inference_opt.zero_grad(set_to_none=True)

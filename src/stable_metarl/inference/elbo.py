@@ -50,6 +50,7 @@ def elbo_loss(
     beta_kl: float,
     scale: float = 1.0,
     noise: torch.Tensor | None = None,
+    objective: str = "elbo",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Returns the mean loss over the batch and diagnostics.
 
@@ -71,7 +72,17 @@ def elbo_loss(
     mask = targets.mask[:, None, None, :].to(err.dtype)
     dec = (err * mask).sum(-1) / mask.sum(-1).clamp_min(1.0)  # (B, C, K)
     kl_z = gaussian_kl(posterior.means, posterior.vars, prior_means[None], prior_vars[None])  # (B, C, K)
-    per_window = (posterior.probs * (dec + alpha_kl * kl_z)).sum((-1, -2))
+    per_component = dec + alpha_kl * kl_z
+    if objective == "elbo":
+        per_window = (posterior.probs * per_component).sum((-1, -2))
+    else:
+        # "marginal": -log sum_k q(k) exp(-D * loss_k) / D, the D decoded transitions' likelihood
+        # under the mixture. Its gradient on the cluster logits is q(k) - responsibility(k), which
+        # stays large when a confident posterior holds the wrong component (the ELBO's is
+        # q(k) (loss_k - mean), which vanishes as q saturates).
+        D_eff = mask.sum(-1).clamp_min(1.0)  # (B, 1, 1)
+        log_q = torch.log(posterior.probs.clamp_min(1e-12))
+        per_window = -torch.logsumexp((log_q - D_eff * per_component).flatten(1), dim=-1) / D_eff.flatten()
     kl_cat = categorical_kl_to_uniform(posterior.probs)
     loss = (per_window + beta_kl * kl_cat).mean()
     stats = {
