@@ -90,6 +90,10 @@ class TrainConfig:
     epochs: int = 60  #: training epochs
     tasks_per_epoch: int = 20  #: tasks collected per epoch, one episode each, stepped together
     initial_epochs: int = 2  #: epochs collected before the first update
+    #: actions of those epochs: "policy" (the untrained agent) or "persistent" (one uniformly random
+    #: action held for each whole episode: data that travel far, from which the encoder can learn
+    #: which side the task is on before the policy knows how to move)
+    warmup_actions: str = "policy"
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
     policy_steps: int = 1024  #: SAC updates per epoch
     relabel: str = "buffer"  #: "buffer" (re-encode the whole buffer, CEMRL) or "batch" (per SAC batch, TIGR)
@@ -123,7 +127,8 @@ class ExperimentConfig:
             "env.group": (self.env.group, ("declared", "trivial")),
             "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory")),
             "encoder.context": (self.encoder.context, ("episode", "window")),
-            "encoder.objective": (self.encoder.objective, ("elbo", "marginal")),
+            "encoder.objective": (self.encoder.objective, ("elbo", "marginal", "both", "em")),
+            "train.warmup_actions": (self.train.warmup_actions, ("policy", "persistent")),
             "train.relabel": (self.train.relabel, ("buffer", "batch")),
             "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid", "oracle")),
             "train.symmetry_breaking": (

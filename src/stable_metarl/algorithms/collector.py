@@ -30,7 +30,17 @@ class Rollout:
 
 
 @torch.no_grad()
-def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stochastic_first_action: bool) -> Rollout:
+def rollout(
+    agent: StableAgent,
+    batched_env,
+    tasks,
+    *,
+    deterministic: bool,
+    stochastic_first_action: bool,
+    persistent_actions: bool = False,
+) -> Rollout:
+    """``persistent_actions``: every episode holds one uniformly random action throughout (warm-up
+    exploration: it travels far, so the data show which side the task is on)."""
     batched_env.set_tasks(tasks)
     obs = torch.as_tensor(batched_env.reset(), dtype=torch.float32)
     B, H, T = batched_env.num_envs, batched_env.horizon, agent.cfg.encoder.window
@@ -49,6 +59,7 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
     task_index = np.zeros((B, H), dtype=np.int64)
     agent.eval()
     noise = agent.task_rep.sample_noise(B)
+    held = torch.rand(B, a_dim) * 2 - 1 if persistent_actions else None
     whole_episode = agent.cfg.encoder.context == "episode"
     h = torch.zeros(B, agent.encoder.hidden_dim)  # GRU state over the episode so far
     for t in range(H + 1):
@@ -67,7 +78,7 @@ def rollout(agent: StableAgent, batched_env, tasks, *, deterministic: bool, stoc
         # The symmetric fixed point (SPEC §4): a deterministic equivariant policy at x=0 with a
         # symmetric belief outputs 0; a stochastic first action is one explicit way out.
         det = deterministic and not (stochastic_first_action and t == 0)
-        action = agent.act(obs, enc, deterministic=det)
+        action = held if held is not None else agent.act(obs, enc, deterministic=det)
         task_index[:, t] = batched_env.active_task_index()
         next_obs, rew, _ = batched_env.step(action.numpy().astype(np.float64))
         next_obs = torch.as_tensor(next_obs, dtype=torch.float32)

@@ -100,7 +100,15 @@ class Experiment:
             len(self.train_tasks), size=tr.tasks_per_epoch, replace=len(self.train_tasks) < tr.tasks_per_epoch
         )
         tasks = [self.train_tasks[i] for i in pick]
-        ro = rollout(self.agent, self.collector_env, tasks, deterministic=False, stochastic_first_action=False)
+        warmup = self.epoch < tr.initial_epochs and tr.warmup_actions == "persistent"
+        ro = rollout(
+            self.agent,
+            self.collector_env,
+            tasks,
+            deterministic=False,
+            stochastic_first_action=False,
+            persistent_actions=warmup,
+        )
         self.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
         self.env_steps += ro.rew.numel()
         times["collect_s"] = time.perf_counter() - t0
