@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +35,10 @@ def aggregate() -> dict:
             "seeds": len(done),
             "test_final": float(np.median([r["test_final"] for r in done])),
             "ood_final": float(np.median([r["ood_final"] for r in done])),
+            "test_last_window": float(np.median([r["test_last_window"] for r in done])),
+            "ood_last_window": float(np.median([r["ood_last_window"] for r in done])),
             "min_test_stability": float(np.min([r["test_stability"] for r in done])),
+            "min_ood_stability": float(np.min([r["ood_stability"] for r in done])),
             "max_wall_clock_s": float(np.max([r["wall_clock_s"] for r in done])),
         }
     atomic_write_text(RESULTS_DIR / "toy1d.json", json.dumps(out, indent=2))
@@ -56,18 +58,21 @@ def main(argv=None) -> int:
             if path.exists():
                 continue
             cfg = apply_overrides(load_preset("toy1d"), {**overrides, "env.group": group, "train.seed": seed})
-            t = time.perf_counter()
-            s = train(cfg.validate(), RUNS / group / f"seed{seed}", progress=False).summary
+            run_dir = RUNS / group / f"seed{seed}"
+            resume = (run_dir / "checkpoints" / "last.pt").exists()  # a killed run continues
+            s = train(None if resume else cfg.validate(), run_dir, resume=resume, progress=False).summary
             record = {
                 "group": group,
                 "seed": seed,
                 "overrides": overrides,
                 "test_final": s["test"]["final_score"],
                 "ood_final": s["ood"]["final_score"],
+                "test_last_window": s["test"]["last_window"],
+                "ood_last_window": s["ood"]["last_window"],
                 "test_stability": s["test"]["stability"],
                 "ood_stability": s["ood"]["stability"],
                 "test_peak": s["test"]["peak"],
-                "wall_clock_s": time.perf_counter() - t,
+                "wall_clock_s": s["wall_clock_s"],  # training time, across resumes
                 "env_steps": s.get("env_steps"),
                 "eval_epochs": s["eval_epochs"],
                 "test_scores": s["test"]["scores"],

@@ -182,7 +182,7 @@ def test_gaussian_kl_matches_monte_carlo():
     assert abs(mc - exact) / exact < 0.01
 
 
-@pytest.mark.parametrize("objective", ["elbo", "marginal"])
+@pytest.mark.parametrize("objective", ["elbo", "marginal", "both", "em"])
 def test_elbo_equals_brute_force_sum(objective):
     sp = spaces_for("toy1d-C2", channels=2)
     dec = TransitionDecoder(sp, 16).double()
@@ -224,11 +224,14 @@ def test_elbo_equals_brute_force_sum(objective):
                 dec_loss = sum(errs) / len(errs)
                 kl = gaussian_kl(post.means[b, c, k], post.vars[b, c, k], pm[c, k], pv[c, k])
                 per_component.append((post.probs[b, c, k], dec_loss + 0.3 * kl, len(errs)))
-        if objective == "elbo":
-            total = total + sum(q * loss_k for q, loss_k, _ in per_component)
-        else:  # -log sum_k q_k prod_d exp(-loss_kd), per decoded transition
-            n_dec = per_component[0][2]
-            total = total - torch.log(sum(q * torch.exp(-n_dec * loss_k) for q, loss_k, _ in per_component)) / n_dec
+        n_dec = per_component[0][2]
+        elbo = sum(q * loss_k for q, loss_k, _ in per_component)
+        # -log sum_k q_k prod_d exp(-loss_kd), per decoded transition
+        marginal = -torch.log(sum(q * torch.exp(-n_dec * loss_k) for q, loss_k, _ in per_component)) / n_dec
+        weights = torch.stack([q * torch.exp(-n_dec * loss_k) for q, loss_k, _ in per_component])
+        resp = weights / weights.sum()
+        em = sum(r * (loss_k - torch.log(q)) for r, (q, loss_k, _) in zip(resp, per_component, strict=True))
+        total = total + {"elbo": elbo, "marginal": marginal, "both": marginal + elbo, "em": em}[objective]
         p = post.probs[b].flatten()
         total = total + 0.7 * (p * p.log()).sum() + 0.7 * np.log(C * K)
     assert torch.allclose(loss, total / B, atol=1e-10)

@@ -130,15 +130,28 @@ def test_checkpoint_round_trip_acts_identically(tmp_path):
 @pytest.mark.parametrize("context", ["episode", "window"])
 def test_relabeled_encodings_match_those_seen_while_acting(context):
     """Relabeling must reproduce, step for step, the encoding the collector computed online
-    (same encoder, same per-episode noise): no shift across time or episode boundaries."""
+    (same encoder, same per-episode noise, same reward changes): no shift across time or
+    episode boundaries."""
     from stable_metarl.algorithms.collector import rollout
 
-    exp = Experiment(tiny_cfg(**{"encoder.context": context}))
+    exp = Experiment(tiny_cfg(**{"encoder.context": context, "encoder.reward_change_scale": 5.0}))
     tasks = exp.train_tasks[:4]
     ro = rollout(exp.agent, exp.collector_env, tasks, deterministic=False, stochastic_first_action=False)
     exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.arange(4), torch.zeros_like(ro.enc), ro.noise)
     exp.agent.relabel_buffer(exp.replay)
     assert torch.allclose(exp.replay.enc[:4], ro.enc, atol=1e-5)
+
+
+def test_persistent_warmup_holds_one_action_per_episode():
+    exp = Experiment(tiny_cfg(**{"train.warmup_actions": "persistent", "train.initial_epochs": 2, "train.epochs": 3}))
+    for epoch in range(3):
+        exp.run_epoch()
+        act = exp.replay.act[epoch * 4 : (epoch + 1) * 4]  # this epoch's 4 episodes
+        held = torch.allclose(act, act[:, :1].expand_as(act))
+        assert held == (epoch < 2), f"epoch {epoch}"
+    first = exp.replay.act[:8, 0, 0]
+    assert first.abs().max() <= 1 and first.std() > 0.1  # uniform in [-1, 1], not all equal
+    assert exp.sac_updates == 2 * 5  # updates start with the last warm-up epoch
 
 
 def test_report_writes_figures_and_summary(tmp_path):

@@ -1,4 +1,8 @@
 # Toy1D (the report's main environment): goals in (0, 25] for training, mirrored goals for OOD.
+# What made the equivariant agent learn (benchmarks/results/toy1d_diagnostics, the issue 5 note):
+# the EM objective (a confident wrong side still gets corrected), decoding the whole episode
+# (the belief must predict where rewards will be), the reward change as an encoder input, and
+# warm-up episodes that hold one random action (data that show the goal's side).
 env:
   name: toy1d
   group: declared
@@ -6,9 +10,14 @@ encoder:
   latent_dim: 1
   num_clusters: 4
   window: 8
+  objective: em
+  decode: trajectory
+  reward_change_scale: 5.0
 train:
   epochs: 60
   tasks_per_epoch: 20
+  initial_epochs: 5
+  warmup_actions: persistent
   recon_steps: 128
   policy_steps: 1024
   eval_interval: 2
