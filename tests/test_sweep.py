@@ -228,3 +228,16 @@ def test_ray_backend_on_a_local_two_cpu_ray(tmp_path):
     assert all(r["error"] is None and r["objective"] is not None for r in summary["trials"])
     for trial_dir in (sweep_dir / "trials").iterdir():
         assert (trial_dir / "seed_0" / "summary.json").exists()
+
+
+def test_grid_sampler_visits_every_point_once(tmp_path):
+    space = write_space(tmp_path, {"sac.hidden": {"type": "categorical", "choices": [16, 32]},
+                                   "train.eval_interval": {"type": "int", "low": 1, "high": 2}})  # fmt: skip
+    sweep_dir = tmp_path / "sweep"
+    args = sweep_cmd(space, sweep_dir, 10, overrides=("train.epochs=2",))
+    args[args.index("random")] = "grid"
+    assert main(args) == 0
+    rows = trials_of(sweep_dir)
+    points = sorted((r["params"]["sac.hidden"], r["params"]["train.eval_interval"]) for r in rows)
+    assert points == [(16, 1), (16, 2), (32, 1), (32, 2)]  # the grid, not --trials, bounds the sweep
+    assert main(args) == 0 and len(trials_of(sweep_dir)) == 4  # rerunning adds nothing
