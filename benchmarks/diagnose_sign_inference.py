@@ -12,7 +12,7 @@ trains the same encoder by cross-entropy on the goal's sign (cluster 0 <-> g > 0
 equivariant labelling) with encoder.num_clusters=2, and reports held-out accuracy at steps
 10/50/150. Writes benchmarks/results/diagnose_sign_supervised.json.
 
-    python benchmarks/diagnose_sign_inference.py [--steps 1000] [--supervised] [key=value ...]
+    python benchmarks/diagnose_sign_inference.py [--steps 1000] [--supervised] [--scripted] [--out FILE] [key=value ...]
 """
 
 from __future__ import annotations
@@ -71,6 +71,31 @@ def scripted_episodes(exp: Experiment) -> None:
 
 
 @torch.no_grad()
+def decoded_side(exp: Experiment, goals: torch.Tensor, times=(20, 100)) -> dict:
+    """The robust measure: each component's goal as its decoder sees it (the argmax over x of the
+    decoded reward), and the posterior probability that the goal lies on its true side. (The
+    sign of z itself says nothing: the decoder may map z > 0 to goals on either side.)"""
+    ag, rep, n = exp.agent, exp.replay, exp.replay.size
+    post = ag.posterior_at(rep, torch.arange(n), torch.tensor([list(times)]).expand(n, len(times)))
+    p = post.probs.reshape(n, len(times), -1)
+    K = p.shape[-1]
+    m = post.means.reshape(n, len(times), K, 1, -1)
+    xs = torch.linspace(-30, 30, 121)
+    s = xs.reshape(1, 1, 1, -1, 1).expand(n, len(times), K, len(xs), 1)
+    _, r = ag.decoder(s, torch.zeros_like(s), torch.ones_like(s), m.expand(n, len(times), K, len(xs), m.shape[-1]))
+    ghat = xs[r.argmax(-1)]  # (n, times, K)
+    right_side = (p * (torch.sign(ghat) == torch.sign(goals)[:, None, None])).sum(-1)  # (n, times)
+    moved = rep.obs[:n, times[-1], 0].abs() > 4
+    return {
+        "times": list(times),
+        "p_true_side": right_side.mean(0).tolist(),
+        "p_true_side_moved_gt4": right_side[moved].mean(0).tolist(),
+        "share_moved_gt4": moved.float().mean().item(),
+        "mean_abs_goal_error": (p * (ghat - goals[:, None, None]).abs()).sum(-1).mean(0).tolist(),
+    }
+
+
+@torch.no_grad()
 def latent_sign_agreement(exp: Experiment, goals: torch.Tensor) -> list[float]:
     """Share of episodes whose most likely component's z has the majority sign, at t=20 and 100
     (all training goals lie on one side, so a sign-consistent encoder scores 1.0)."""
@@ -119,6 +144,7 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--scripted", action="store_true", help="replace the data by scripted episodes that move, then stop"
     )
+    parser.add_argument("--out", help="result file (default: benchmarks/results/diagnose_sign_inference.json)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
     overrides = parse_overrides(args.overrides)
@@ -163,11 +189,14 @@ def main(argv=None) -> int:
             print(json.dumps(curve[-1]), flush=True)
     out = {
         "overrides": parse_overrides(args.overrides),
+        "scripted": args.scripted,
+        "decoded_side": decoded_side(exp, goals),
         "episodes": exp.replay.size,
         "mean_abs_x_at_150": exp.replay.obs[: exp.replay.size, 150, 0].abs().mean().item(),
         "curve": curve,
     }
-    atomic_write_text(RESULTS, json.dumps(out, indent=2))
+    atomic_write_text(Path(args.out) if args.out else RESULTS, json.dumps(out, indent=2))
+    print(json.dumps(out["decoded_side"]))
     return 0
 
 
