@@ -11,7 +11,7 @@ from torch.nn import functional as F
 from stable_metarl.nn.basis import intertwiner_basis
 from stable_metarl.symmetry.representation import Representation, check_same_group
 
-
+#: blocks whose input field is shorter than this expand by a gather (see EquivariantWeight)
 _GATHER_MAX_RUN = 4
 
 
