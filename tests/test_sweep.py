@@ -225,7 +225,11 @@ def test_ray_backend_on_a_local_two_cpu_ray(tmp_path):
     assert code == 0
     summary = json.loads((sweep_dir / "sweep.json").read_text())
     assert summary["backend"] == "ray" and len(summary["trials"]) == 2
-    assert all(r["error"] is None and r["objective"] is not None for r in summary["trials"])
+    assert all(r["error"] is None for r in summary["trials"])
+    # every trial either finished with its objective or was stopped by ASHA after reporting a score
+    assert all((r["objective"] is not None) != r["stopped_early"] for r in summary["trials"])
+    assert all(r["last_score"] is not None for r in summary["trials"])
+    assert summary["best"]["objective"] is not None
     for trial_dir in (sweep_dir / "trials").iterdir():
         assert (trial_dir / "seed_0" / "summary.json").exists()
 

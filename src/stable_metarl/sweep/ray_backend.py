@@ -89,6 +89,7 @@ def run_ray_sweep(spec: SweepSpec, *, address: str | None = None, cpus: int | No
                 "peak": m.get("peak"),
                 "epochs": m.get("epoch"),
                 "error": None if r.error is None else str(r.error),
+                "stopped_early": r.error is None and m.get("objective") is None,  # by ASHA
             }
         )
     finished = [r for r in rows if r["objective"] is not None]
