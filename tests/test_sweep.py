@@ -230,8 +230,10 @@ def test_ray_backend_on_a_local_two_cpu_ray(tmp_path):
     assert all((r["objective"] is not None) != r["stopped_early"] for r in summary["trials"])
     assert all(r["last_score"] is not None for r in summary["trials"])
     assert summary["best"]["objective"] is not None
-    for trial_dir in (sweep_dir / "trials").iterdir():
-        assert (trial_dir / "seed_0" / "summary.json").exists()
+    for r in summary["trials"]:  # one run directory per trial; a finished one has its summary
+        run = sweep_dir / "trials" / r["trial_id"] / "seed_0"
+        assert (run / "metrics.jsonl").exists() and (run / "checkpoints" / "last.pt").exists()
+        assert (run / "summary.json").exists() == (r["objective"] is not None)
 
 
 def test_grid_sampler_visits_every_point_once(tmp_path):
