@@ -58,8 +58,10 @@ class EncoderConfig:
     #: at step t must already predict where the rewards will be, which is what makes an
     #: equivariant encoder commit to the goal's side early; stationary tasks only)
     decode: str = "episode"
-    #: "elbo" (sum_k q(k) loss_k) or "marginal" (-log sum_k q(k) exp(-loss_k) over the decoded
-    #: transitions: a wrong but confident cluster assignment still gets a gradient)
+    #: how the mixture is fitted: "elbo" (sum_k q(k) loss_k), "marginal" (-log sum_k q(k)
+    #: exp(-loss_k) over the decoded transitions), "both" (their sum) or "em" (responsibility-
+    #: weighted losses, logits trained toward the responsibilities: a confident wrong cluster is
+    #: still corrected; what made Toy1D's equivariant encoder learn the goal's side)
     objective: str = "elbo"
     lr: float = 1e-3  #: encoder/decoder learning rate (one of the report's key parameters)
     batch_size: int = 256  #: windows per ELBO step

@@ -72,27 +72,31 @@ def elbo_loss(
     mask = targets.mask[:, None, None, :].to(err.dtype)
     dec = (err * mask).sum(-1) / mask.sum(-1).clamp_min(1.0)  # (B, C, K)
     kl_z = gaussian_kl(posterior.means, posterior.vars, prior_means[None], prior_vars[None])  # (B, C, K)
-    per_component = dec + alpha_kl * kl_z
+    per_component = dec + alpha_kl * kl_z  # (B, C, K)
     elbo_term = (posterior.probs * per_component).sum((-1, -2))
+    # log q(k) - D loss_k: the log-weight of component k given the D decoded transitions
+    D_eff = mask.sum(-1).clamp_min(1.0).flatten()  # (B,)
+    log_q = torch.log(posterior.probs.clamp_min(1e-12)).flatten(1)
+    log_w = log_q - D_eff[:, None] * per_component.flatten(1)
     if objective == "elbo":
         per_window = elbo_term
-    else:
-        # "marginal": -log sum_k q(k) exp(-D * loss_k) / D, the D decoded transitions' likelihood
-        # under the mixture. Its gradient on the cluster logits is q(k) - responsibility(k), which
-        # stays large when a confident posterior holds the wrong component (the ELBO's is
-        # q(k) (loss_k - mean), which vanishes as q saturates).
-        D_eff = mask.sum(-1).clamp_min(1.0)  # (B, 1, 1)
-        log_q = torch.log(posterior.probs.clamp_min(1e-12))
-        per_window = -torch.logsumexp((log_q - D_eff * per_component).flatten(1), dim=-1) / D_eff.flatten()
-        if objective == "both":  # the ELBO's strong push to commit, with the marginal's escape route
+    elif objective in ("marginal", "both"):
+        # -log sum_k q(k) exp(-D loss_k) / D: the decoded transitions' likelihood under the
+        # mixture. Its gradient on the cluster logits is (q(k) - responsibility(k)) / D, which
+        # stays nonzero when a confident posterior holds the wrong component (the ELBO's,
+        # q(k) (loss_k - mean), vanishes as q saturates).
+        per_window = -torch.logsumexp(log_w, dim=-1) / D_eff
+        if objective == "both":  # plus the ELBO's strong push to commit
             per_window = per_window + elbo_term
-        elif objective == "em":
-            # EM: responsibilities r = q exp(-D loss) / Z (no gradient) weight the components'
-            # losses, and the cluster logits learn r by cross-entropy at full weight, as a
-            # supervised classifier would (the marginal's 1/D left that signal too weak to shape
-            # the GRU next to the reconstruction gradients)
-            resp = torch.softmax((log_q - D_eff * per_component).flatten(1), dim=-1).detach()
-            per_window = (resp * per_component.flatten(1)).sum(-1) - (resp * log_q.flatten(1)).sum(-1)
+    elif objective == "em":
+        # EM: responsibilities r = q exp(-D loss) / Z (no gradient) weight the components'
+        # losses, and the cluster logits learn r by cross-entropy at full weight, as a supervised
+        # classifier would (the marginal's 1/D left that signal too weak to shape the GRU next
+        # to the reconstruction gradients)
+        resp = torch.softmax(log_w, dim=-1).detach()
+        per_window = (resp * per_component.flatten(1)).sum(-1) - (resp * log_q).sum(-1)
+    else:
+        raise ValueError(f"encoder.objective={objective!r}: expected 'elbo', 'marginal', 'both' or 'em'")
     kl_cat = categorical_kl_to_uniform(posterior.probs)
     loss = (per_window + beta_kl * kl_cat).mean()
     stats = {
