@@ -5,7 +5,9 @@ when it finishes and is skipped when that file exists; benchmarks/results/toy1d.
 every finished run (all seeds reported, medians per group). Run two instances with disjoint
 --seeds to use both cores.
 
-    python benchmarks/toy1d.py [--seeds 0 1 2 3 4] [--groups declared trivial] [key=value ...]
+    python benchmarks/toy1d.py [key=value ...] [--groups declared trivial] [--seeds 0 1 2 3 4]
+
+(overrides first: --seeds and --groups take every word after them)
 """
 
 from __future__ import annotations
