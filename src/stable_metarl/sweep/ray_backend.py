@@ -14,14 +14,13 @@ import copy
 import json
 from pathlib import Path
 
-from stable_metarl.sweep.study import SweepSpec
+from stable_metarl.sweep.study import SweepSpec, make_sampler
 from stable_metarl.sweep.trial import run_trial
 from stable_metarl.utils.io import atomic_write_text
 
 
 def run_ray_sweep(spec: SweepSpec, *, address: str | None = None, cpus: int | None = None) -> dict:
     try:
-        import optuna
         import ray
         from ray import tune
         from ray.tune.schedulers import ASHAScheduler
@@ -50,12 +49,7 @@ def run_ray_sweep(spec: SweepSpec, *, address: str | None = None, cpus: int | No
         result = run_trial(base, dict(config), seeds, trial_dir, split=split, report=report)
         tune.report({"score": result.objective, "epoch": epochs, "objective": result.objective, "peak": result.peak})
 
-    if spec.sampler == "grid":
-        sampler = optuna.samplers.GridSampler({p.key: p.grid_values() for p in params}, seed=spec.sampler_seed)
-    elif spec.sampler == "random":
-        sampler = optuna.samplers.RandomSampler(seed=spec.sampler_seed)
-    else:
-        sampler = optuna.samplers.TPESampler(seed=spec.sampler_seed)
+    sampler = make_sampler(spec, 0)  # the same samplers as the local backend
     search = OptunaSearch(space={p.key: p.distribution() for p in params}, metric="score", mode="max", sampler=sampler)
     scheduler = ASHAScheduler(
         time_attr="epoch",
