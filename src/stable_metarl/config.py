@@ -85,10 +85,31 @@ class SACConfig:
     target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
     init_alpha: float = 0.1  #: initial temperature
     learn_alpha: bool = True  #: tune the temperature toward the target entropy
+    #: False: plain policy and critics even with env.group=declared (the ablation "equivariant
+    #: encoder, plain policy"); the encoder, prior and decoders stay equivariant
+    equivariant: bool = True
+
+
+@dataclass
+class PearlConfig:
+    """The PEARL baseline (train.algorithm=pearl; Rakelly et al. 2019, shared/reference/anchors.md)."""
+
+    latent_dim: int = 5  #: dimension of z (reference: 5)
+    hidden: int = 200  #: units per hidden layer of the per-transition encoder (reference: 200)
+    layers: int = 3  #: hidden layers of the encoder (reference: 3)
+    lr: float = 3e-4  #: encoder learning rate (reference: 3e-4)
+    kl_weight: float = 0.1  #: weight of the KL to N(0, I), summed over the meta-batch (reference: 0.1)
+    meta_batch: int = 16  #: tasks per SAC update, each with its own posterior (reference: 16)
+    context_size: int = 64  #: transitions of a task that form its posterior in training
+    #: share of collected episodes that act with z from the posterior of the task's stored data
+    #: (the rest sample z from the prior, PEARL's exploration data)
+    posterior_fraction: float = 0.5
+    exploration_episodes: int = 2  #: PEARL's own evaluation: episodes before the scored one (reference: 2)
 
 
 @dataclass
 class TrainConfig:
+    algorithm: str = "stable"  #: "stable" (STABLE, or TIGR-style with env.group=trivial) or "pearl"
     epochs: int = 60  #: training epochs
     tasks_per_epoch: int = 20  #: tasks collected per epoch, one episode each, stepped together
     initial_epochs: int = 2  #: epochs collected before the first update
@@ -120,6 +141,7 @@ class ExperimentConfig:
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
+    pearl: PearlConfig = field(default_factory=PearlConfig)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -130,6 +152,7 @@ class ExperimentConfig:
             "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory")),
             "encoder.context": (self.encoder.context, ("episode", "window")),
             "encoder.objective": (self.encoder.objective, ("elbo", "marginal", "both", "em")),
+            "train.algorithm": (self.train.algorithm, ("stable", "pearl")),
             "train.warmup_actions": (self.train.warmup_actions, ("policy", "persistent")),
             "train.relabel": (self.train.relabel, ("buffer", "batch")),
             "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid", "oracle")),
@@ -166,6 +189,12 @@ class ExperimentConfig:
             "env.num_train_tasks": self.env.num_train_tasks,
             "env.num_test_tasks": self.env.num_test_tasks,
             "env.num_ood_tasks": self.env.num_ood_tasks,
+            "pearl.latent_dim": self.pearl.latent_dim,
+            "pearl.hidden": self.pearl.hidden,
+            "pearl.layers": self.pearl.layers,
+            "pearl.lr": self.pearl.lr,
+            "pearl.meta_batch": self.pearl.meta_batch,
+            "pearl.context_size": self.pearl.context_size,
         }
         for key, value in positive.items():
             if not value > 0:
@@ -174,6 +203,14 @@ class ExperimentConfig:
             raise ConfigError(f"sac.gamma={self.sac.gamma!r}: expected a value in (0, 1)")
         if not 0.0 < self.sac.tau <= 1.0:
             raise ConfigError(f"sac.tau={self.sac.tau!r}: expected a value in (0, 1]")
+        if not 0.0 <= self.pearl.posterior_fraction <= 1.0:
+            raise ConfigError(f"pearl.posterior_fraction={self.pearl.posterior_fraction!r}: expected a value in [0, 1]")
+        for key, value in {
+            "pearl.kl_weight": self.pearl.kl_weight,
+            "pearl.exploration_episodes": self.pearl.exploration_episodes,
+        }.items():
+            if value < 0:
+                raise ConfigError(f"{key}={value!r}: expected a value >= 0")
         return self
 
 

@@ -23,6 +23,7 @@ from stable_metarl.inference import (
 from stable_metarl.replay import EpisodicReplay
 from stable_metarl.sac import EnsembleCritic, Policy, SACBatch, SACTrainer
 from stable_metarl.sac.trainer import check_finite, make_adam
+from stable_metarl.symmetry import Representation
 
 
 class StableAgent(nn.Module):
@@ -60,8 +61,18 @@ class StableAgent(nn.Module):
             grid_resolution=cfg.train.grid_resolution,
             grid_range=cfg.train.grid_range,
         )
-        policy = Policy(self.spaces, self.task_rep.rep, sac.hidden, sac.layers)
-        critic = EnsembleCritic(self.spaces, self.task_rep.rep, sac.hidden, sac.layers)
+        sac_spaces, encoding = self.spaces, self.task_rep.rep
+        if not sac.equivariant:  # ablation: the same encodings into plain policy and critics
+            sac_spaces = build_spaces(
+                symmetry,
+                latent_dim=enc.latent_dim,
+                num_clusters=enc.num_clusters,
+                num_channels=enc.num_channels,
+                equivariant=False,
+            )
+            encoding = Representation.trivial(sac_spaces.group, encoding.dim)
+        policy = Policy(sac_spaces, encoding, sac.hidden, sac.layers)
+        critic = EnsembleCritic(sac_spaces, encoding, sac.hidden, sac.layers)
         self.sac = SACTrainer(
             policy,
             critic,

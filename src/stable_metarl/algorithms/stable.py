@@ -192,18 +192,23 @@ def summarize(cfg: ExperimentConfig, metrics: list[dict], wall_s: float) -> dict
         if scores:
             st = stability(scores)
             summary[split] = {"final_score": scores[-1], **st, "scores": scores}
+        protocol = [m[f"eval/{split}_protocol_score"] for m in evals if f"eval/{split}_protocol_score" in m]
+        if protocol:  # PEARL's own protocol (exploration episodes first), reported beside zero-shot
+            summary[f"{split}_protocol"] = {"final_score": protocol[-1], **stability(protocol), "scores": protocol}
     summary["eval_epochs"] = [m["epoch"] for m in evals]
     summary["group"] = cfg.env.group
+    summary["algorithm"] = cfg.train.algorithm
     summary["env"] = cfg.env.name
     summary["seed"] = cfg.train.seed
     return summary
 
 
 def _summary_markdown(summary: dict) -> str:
-    lines = [f"# Run summary — {summary['env']} (group: {summary['group']}, seed {summary['seed']})", ""]
+    algo = summary.get("algorithm", "stable")
+    lines = [f"# Run summary — {summary['env']} ({algo}, group: {summary['group']}, seed {summary['seed']})", ""]
     steps, wall = summary.get("env_steps", 0), summary["wall_clock_s"]
     lines.append(f"- epochs: {summary['epochs']}, env steps: {steps}, wall clock: {wall:.0f} s")
-    for split in ("test", "ood"):
+    for split in ("test", "ood", "test_protocol", "ood_protocol"):
         if split in summary:
             s = summary[split]
             lines.append(
@@ -231,7 +236,7 @@ class TrainingRun:
             cfg = config_from_dict(yaml.safe_load((self.run_dir / "config.yaml").read_text()))
         assert cfg is not None, "a new run needs a config"
         self.cfg = cfg
-        self.exp = Experiment(cfg)
+        self.exp = make_experiment(cfg)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.metrics_path = self.run_dir / "metrics.jsonl"
         self.metrics: list[dict] = []
@@ -316,10 +321,19 @@ def train(
     return run.finish()
 
 
+def make_experiment(cfg: ExperimentConfig):
+    """The experiment for ``train.algorithm``: STABLE (TIGR-style with the trivial group) or PEARL."""
+    if cfg.train.algorithm == "pearl":
+        from stable_metarl.algorithms.pearl import PearlExperiment
+
+        return PearlExperiment(cfg)
+    return Experiment(cfg)
+
+
 def load_experiment(run_dir: str | Path) -> Experiment:
     run_dir = Path(run_dir)
     cfg = config_from_dict(yaml.safe_load((run_dir / "config.yaml").read_text()))
-    exp = Experiment(cfg)
+    exp = make_experiment(cfg)
     exp.load_state_dict(load_checkpoint(run_dir / "checkpoints" / "last.pt"))
     return exp
 

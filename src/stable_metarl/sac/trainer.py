@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 import torch
@@ -69,14 +70,30 @@ class SACTrainer(torch.nn.Module):
     def alpha(self) -> torch.Tensor:
         return self.log_alpha.exp().detach()
 
-    def update(self, batch: SACBatch) -> dict[str, float]:
+    def update(
+        self,
+        batch: SACBatch,
+        aux_loss: torch.Tensor | None = None,
+        aux_opt: torch.optim.Optimizer | None = None,
+    ) -> dict[str, float]:
+        """One SAC update. ``aux_loss`` is added to the critic loss and ``aux_opt`` steps with the
+        critic: PEARL's encoder learns through the Bellman error (its z in ``batch.enc`` carries
+        gradients) plus its KL. The policy always sees the encodings detached."""
         alpha = self.alpha
         target = critic_target(batch, self.policy, self.target_critic, alpha, self.gamma, self.reward_scale)
         c_loss, stats = critic_loss(batch, self.critic, target)
         check_finite("sac/critic_loss", c_loss)
+        total = c_loss if aux_loss is None else c_loss + aux_loss
+        if aux_loss is not None:
+            check_finite("sac/aux_loss", aux_loss)
         self.critic_opt.zero_grad(set_to_none=True)
-        c_loss.backward()
+        if aux_opt is not None:
+            aux_opt.zero_grad(set_to_none=True)
+        total.backward()
         self.critic_opt.step()
+        if aux_opt is not None:
+            aux_opt.step()
+        batch = dataclasses.replace(batch, enc=batch.enc.detach(), next_enc=batch.next_enc.detach())
 
         for p in self.critic.parameters():  # the policy step must not move the critic
             p.requires_grad_(False)

@@ -103,7 +103,10 @@ def make_pruner(spec: SweepSpec):
 
     if spec.pruner == "none":
         return optuna.pruners.NopPruner()
-    return optuna.pruners.MedianPruner(n_startup_trials=4, n_warmup_steps=0)
+    # Toy1D scores sit near 0 for the first third of a run whatever the parameters, so pruning on
+    # early evaluations would be a coin toss: only judge trials past 60 % of their epochs.
+    warmup = int(0.6 * spec.base.train.epochs)
+    return optuna.pruners.MedianPruner(n_startup_trials=4, n_warmup_steps=warmup)
 
 
 def open_study(spec: SweepSpec, storage=None):

@@ -1,0 +1,58 @@
+"""STABLE against PEARL, TIGR-style, the oracle and the ablations on every environment (issue 6).
+
+Resumable and parallel-safe: a (env, method, seed) result already in benchmarks/results/suite/
+is never rerun, a killed run resumes from its checkpoint, and ``--shard k/n`` lets n processes
+split the jobs (one per core). After the jobs, benchmarks/results/suite.json and
+benchmarks/RESULTS.md are rewritten from every result on disk.
+
+    python benchmarks/suite.py --envs toy1d toy2d --methods stable tigr pearl --seeds 0 1 2 3 4
+        [--set train.epochs=20 ...] [--shard 0/2] [--aggregate-only]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from stable_metarl.config import parse_overrides
+from stable_metarl.eval.results_markdown import results_markdown
+from stable_metarl.eval.suite import ENVS, METHODS, aggregate, run_suite
+from stable_metarl.utils.io import atomic_write_text
+
+HERE = Path(__file__).parent
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=list(ENVS))
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--shard", default="0/1", help="k/n: run jobs k, k+n, k+2n, ...")
+    parser.add_argument("--results", type=Path, default=HERE / "results" / "suite")
+    parser.add_argument("--runs", type=Path, default=HERE.parent / "runs" / "suite")
+    parser.add_argument("--markdown", type=Path, default=HERE / "RESULTS.md")
+    parser.add_argument("--aggregate-only", action="store_true")
+    args = parser.parse_args(argv)
+    k, n = (int(x) for x in args.shard.split("/"))
+    if not 0 <= k < n:
+        parser.error(f"--shard {args.shard}: expected k/n with 0 <= k < n")
+    if not args.aggregate_only:
+        run_suite(
+            args.envs,
+            args.methods,
+            args.seeds,
+            results_dir=args.results,
+            runs_dir=args.runs,
+            overrides=parse_overrides(args.overrides),
+            shard=(k, n),
+        )
+    suite = aggregate(args.results)
+    atomic_write_text(args.markdown, results_markdown(suite))
+    print(f"wrote {args.results.parent / 'suite.json'} and {args.markdown}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

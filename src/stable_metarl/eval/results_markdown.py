@@ -1,0 +1,87 @@
+"""benchmarks/RESULTS.md, written from suite.json only (never by hand)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _fmt(agg: dict, key: str = "iqm") -> str:
+    if key not in agg:
+        return f"{agg['final_median']:.3f} (median, no CI)" if "final_median" in agg else "—"
+    return f"{agg[key]:.3f} [{agg['ci_low']:.3f}, {agg['ci_high']:.3f}]"
+
+
+def _stab(agg: dict) -> str:
+    return f"{agg['stability_median']:.2f} ({agg['stability_min']:.2f})" if "stability_median" in agg else "—"
+
+
+def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -> str:
+    lines = [
+        "# Benchmark results",
+        "",
+        f"Generated from `benchmarks/results/suite.json` by `{command}`; do not edit by hand.",
+        "Scores are normalised (0 = standing still, 1 = the oracle that knows the task) for the toy",
+        "environments; cheetah-vel has no closed-form oracle and reports returns only. IQM and 95 %",
+        "stratified-bootstrap CIs are over seeds and evaluation tasks of the final policy; stability",
+        "is the mean of the last 20 % of evaluations over the peak, median over seeds (min).",
+        "",
+        f"Total wall clock of every run below: {suite['total_wall_clock_s'] / 3600:.2f} h on this machine.",
+        "",
+    ]
+    for env, block in suite["envs"].items():
+        rows = block["methods"]
+        lines += [
+            f"## {env}",
+            "",
+            "| method | seeds | test IQM [95 % CI] | OOD IQM [95 % CI] | stability test | stability OOD "
+            "| env steps | wall clock per seed |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for row in rows.values():
+            lines.append(
+                f"| {row['label']} | {len(row['seeds'])} | {_fmt(row['test'])} | {_fmt(row['ood'])} | "
+                f"{_stab(row['test'])} | {_stab(row['ood'])} | {row['env_steps']} | "
+                f"{row['wall_clock_s_mean'] / 60:.1f} min |"
+            )
+        if env == "cheetah-vel":
+            lines.append("")
+            lines.append("cheetah-vel: scores are NaN (no oracle); see the returns in suite.json.")
+        comp = block["comparison"]
+        lines.append("")
+        if not comp["decided"]:
+            lines.append(f"OOD comparison: undecided ({comp['reason']}).")
+        else:
+            beaten = ", ".join(comp["beaten"]) or "none"
+            lines.append(f"OOD: STABLE's CI lies above those of: {beaten}.")
+            if comp["not_beaten"]:
+                lines.append(f"**Not beaten with non-overlapping CIs: {', '.join(comp['not_beaten'])}.**")
+        for row in rows.values():
+            if "readaptation" in row:
+                lines += ["", f"Re-adaptation after each task change ({row['label']}; mean over seeds):", ""]
+                lines += [
+                    "| split | segment | score | median extra steps vs oracle | reached goal |",
+                    "|---|---|---|---|---|",
+                ]
+                for split in ("test", "ood"):
+                    per_seed = [v[split] for v in row["readaptation"].values()]
+                    for k in range(len(per_seed[0])):
+                        segs = [p[k] for p in per_seed if len(p) > k]
+                        extra = [s["median_extra_steps"] for s in segs if s["median_extra_steps"] is not None]
+                        ex = f"{np.median(extra):.0f}" if extra else "never reached"
+                        lines.append(
+                            f"| {split} | {k} | {np.mean([s['score'] for s in segs]):.3f} | {ex} | "
+                            f"{np.mean([s['reached'] for s in segs]):.2f} |"
+                        )
+            if "channels" in row:
+                lines += ["", f"Task channel per family ({row['label']}; q(c) over the second half of episodes):", ""]
+                lines += [
+                    "| seed | split | goal family q(c) | velocity family q(c) | separation |",
+                    "|---|---|---|---|---|",
+                ]
+                for seed, by_split in row["channels"].items():
+                    for split, ch in by_split.items():
+                        fam = ch["per_family"]
+                        cells = [" / ".join(f"{p:.2f}" for p in fam.get(str(f), [])) or "—" for f in (0, 1)]
+                        lines.append(f"| {seed} | {split} | {cells[0]} | {cells[1]} | {ch['separation']:.2f} |")
+        lines.append("")
+    return "\n".join(lines) + "\n"

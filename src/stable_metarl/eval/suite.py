@@ -1,0 +1,233 @@
+"""The benchmark suite: methods x environments x seeds, resumable, aggregated (SPEC §6).
+
+Every (env, method, seed) trains in its own run directory and, when done, writes one result file
+``<results>/<env>/<method>/seed<S>.json``; a result on disk is never rerun, and a run killed
+midway resumes from its checkpoint. ``aggregate`` turns the result files into suite.json (IQM
+and 95 % stratified-bootstrap CIs over seeds and tasks, stability, wall clock) and
+``stable_metarl.eval.results_markdown`` turns that into RESULTS.md.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stable_metarl.config import apply_overrides, load_preset
+from stable_metarl.eval.channels import channel_probabilities
+from stable_metarl.eval.metrics import iqm, stratified_bootstrap_ci
+from stable_metarl.eval.readaptation import segment_readaptation, summarize_readaptation
+from stable_metarl.utils.io import atomic_write_text
+
+
+@dataclass(frozen=True)
+class Method:
+    label: str
+    overrides: dict = field(default_factory=dict)
+    equivariant: bool = True  #: False: a non-equivariant baseline STABLE's OOD score must beat
+
+
+METHODS: dict[str, Method] = {
+    "stable": Method("STABLE (equivariant)"),
+    "tigr": Method("TIGR/CEMRL-style (trivial group)", {"env.group": "trivial"}, equivariant=False),
+    "pearl": Method("PEARL", {"train.algorithm": "pearl", "env.group": "trivial"}, equivariant=False),
+    "oracle": Method(
+        "Oracle SAC (true task, equivariant)", {"train.policy_input": "oracle", "train.symmetry_breaking": "none"}
+    ),
+    "abl_belief": Method(
+        "ablation: belief policy input",
+        {"train.policy_input": "belief", "train.symmetry_breaking": "stochastic_first_action"},
+    ),
+    "abl_grid": Method(
+        "ablation: grid policy input",
+        {"train.policy_input": "grid", "train.symmetry_breaking": "stochastic_first_action"},
+    ),
+    "abl_plain_policy": Method(
+        "ablation: equivariant encoder, plain policy", {"sac.equivariant": False}, equivariant=False
+    ),
+    "abl_relabel_batch": Method("ablation: relabel per SAC batch", {"train.relabel": "batch"}),
+}
+
+#: suite env name -> preset
+ENVS: dict[str, str] = {
+    "toy1d": "toy1d",
+    "toy2d": "toy2d_c4",
+    "toy1d-multi": "toy1d_multi",
+    "toy1d-nonstationary": "toy1d_nonstationary",
+    "cheetah-vel": "cheetah_vel",
+}
+
+
+def job_config(env: str, method: str, seed: int, overrides: dict):
+    if env not in ENVS:
+        raise ValueError(f"env={env!r}: expected one of {sorted(ENVS)}")
+    if method not in METHODS:
+        raise ValueError(f"method={method!r}: expected one of {sorted(METHODS)}")
+    cfg = load_preset(ENVS[env])
+    cfg = apply_overrides(cfg, {**METHODS[method].overrides, **overrides, "train.seed": seed})
+    return cfg.validate()
+
+
+def result_path(results_dir: Path, env: str, method: str, seed: int) -> Path:
+    return Path(results_dir) / env / method / f"seed{seed}.json"
+
+
+def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Path, overrides: dict) -> dict:
+    """Train (or resume) one job and write its result file; returns the result."""
+    from stable_metarl.algorithms.stable import load_experiment, train
+
+    cfg = job_config(env, method, seed, overrides)
+    run_dir = Path(runs_dir) / env / method / f"seed{seed}"
+    ckpt = run_dir / "checkpoints" / "last.pt"
+    if ckpt.exists() and (run_dir / "config.yaml").exists():
+        res = train(None, run_dir, resume=True, progress=False)
+    else:
+        if run_dir.exists():  # a run that died before its first checkpoint
+            shutil.rmtree(run_dir)
+        res = train(cfg, run_dir, progress=False)
+    exp = load_experiment(run_dir)
+    final, rollouts = exp.evaluate()  # per-task scores of the final policy, for the CIs
+    s = res.summary
+    out = {
+        "env": env,
+        "method": method,
+        "seed": seed,
+        "overrides": {k: str(v) for k, v in overrides.items()},
+        "wall_clock_s": s["wall_clock_s"],
+        "env_steps": s.get("env_steps", 0),
+        "eval_epochs": s["eval_epochs"],
+        "run_dir": str(run_dir),
+    }
+    for split in ("test", "ood"):
+        out[split] = {
+            "curve": s[split]["scores"],
+            "final": s[split]["final_score"],
+            "last_window": s[split]["last_window"],
+            "stability": s[split]["stability"],
+            "peak": s[split]["peak"],
+            "task_scores": final[split]["scores"],
+            "task_returns_mean": final[split]["return"],
+        }
+        if "protocol_scores" in final[split]:
+            out[f"{split}_protocol"] = {
+                "curve": s[f"{split}_protocol"]["scores"],
+                "final": s[f"{split}_protocol"]["final_score"],
+                "last_window": s[f"{split}_protocol"]["last_window"],
+                "stability": s[f"{split}_protocol"]["stability"],
+                "task_scores": final[split]["protocol_scores"],
+            }
+    if env == "toy1d-nonstationary":
+        out["readaptation"] = {
+            split: summarize_readaptation(segment_readaptation(ro, exp.eval_tasks[split], exp.env.base.step_size))
+            for split, ro in rollouts.items()
+        }
+    if env == "toy1d-multi" and method != "pearl":
+        out["channels"] = {}
+        for split, ro in rollouts.items():
+            fams = np.array([t.family for t in exp.eval_tasks[split]])
+            H = ro.posterior_probs.shape[1]
+            table, sep = channel_probabilities(
+                ro.posterior_probs.numpy(), fams, exp.cfg.encoder.num_channels, from_step=H // 2
+            )
+            out["channels"][split] = {"per_family": {str(k): v for k, v in table.items()}, "separation": sep}
+    path = result_path(results_dir, env, method, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(out, indent=2))
+    return out
+
+
+def run_suite(
+    envs: list[str],
+    methods: list[str],
+    seeds: list[int],
+    *,
+    results_dir: Path,
+    runs_dir: Path,
+    overrides: dict | None = None,
+    shard: tuple[int, int] = (0, 1),
+    log=print,
+) -> list[dict]:
+    """Run every missing job of this shard (jobs[k::n]); existing result files are skipped."""
+    overrides = overrides or {}
+    jobs = [(e, m, s) for e in envs for m in methods for s in seeds]
+    for e, m, s in jobs:
+        job_config(e, m, s, overrides)  # every bad name or override fails before any training
+    k, n = shard
+    done = []
+    for e, m, s in jobs[k::n]:
+        if result_path(results_dir, e, m, s).exists():
+            log(f"skip {e}/{m}/seed{s}: result on disk")
+            continue
+        log(f"run  {e}/{m}/seed{s}")
+        r = run_job(e, m, s, results_dir=results_dir, runs_dir=runs_dir, overrides=overrides)
+        log(f"done {e}/{m}/seed{s}: test {r['test']['final']:.3f}  OOD {r['ood']['final']:.3f}")
+        done.append(r)
+    return done
+
+
+def _split_aggregate(results: list[dict], key: str) -> dict:
+    rows = [r[key] for r in results if key in r]
+    if not rows:
+        return {}
+    n_tasks = min(len(r["task_scores"]) for r in rows)
+    matrix = np.array([r["task_scores"][:n_tasks] for r in rows], dtype=np.float64)
+    agg = {"seeds": len(rows), "final_median": float(np.median([r["final"] for r in rows]))}
+    if np.isfinite(matrix).all():
+        lo, hi = stratified_bootstrap_ci(matrix)
+        agg.update(iqm=iqm(matrix), ci_low=lo, ci_high=hi)
+    stab = [r["stability"] for r in rows if r["stability"] is not None and np.isfinite(r["stability"])]
+    if stab:
+        agg.update(stability_median=float(np.median(stab)), stability_min=float(np.min(stab)))
+    return agg
+
+
+def aggregate(results_dir: Path) -> dict:
+    """suite.json: per env and method (PEARL's own protocol as its own row)."""
+    results_dir = Path(results_dir)
+    per: dict[str, dict[str, list[dict]]] = {}
+    for path in sorted(results_dir.glob("*/*/seed*.json")):
+        r = json.loads(path.read_text())
+        per.setdefault(r["env"], {}).setdefault(r["method"], []).append(r)
+    out: dict = {"envs": {}, "total_wall_clock_s": 0.0}
+    for env, methods in per.items():
+        rows = {}
+        for method, results in methods.items():
+            variants = {method: ("test", "ood")}
+            if any("test_protocol" in r for r in results):
+                variants[f"{method}_protocol"] = ("test_protocol", "ood_protocol")
+            wall = float(sum(r["wall_clock_s"] for r in results))
+            for name, (t_key, o_key) in variants.items():
+                m = METHODS[method]
+                rows[name] = {
+                    "label": m.label + (" — own protocol (exploration episodes)" if name.endswith("_protocol") else ""),
+                    "equivariant": m.equivariant,
+                    "seeds": sorted(r["seed"] for r in results),
+                    "test": _split_aggregate(results, t_key),
+                    "ood": _split_aggregate(results, o_key),
+                    "wall_clock_s_total": wall,
+                    "wall_clock_s_mean": wall / len(results),
+                    "env_steps": int(np.median([r["env_steps"] for r in results])),
+                }
+            for extra in ("readaptation", "channels"):
+                if any(extra in r for r in results):
+                    rows[method][extra] = {str(r["seed"]): r[extra] for r in results if extra in r}
+            out["total_wall_clock_s"] += wall
+        out["envs"][env] = {"methods": rows, "comparison": ood_comparison(rows)}
+    atomic_write_text(results_dir.parent / "suite.json", json.dumps(out, indent=2))
+    return out
+
+
+def ood_comparison(rows: dict) -> dict:
+    """Does equivariant STABLE's OOD CI lie above every non-equivariant baseline's?"""
+    stable = rows.get("stable", {}).get("ood", {})
+    if "ci_low" not in stable:
+        return {"decided": False, "reason": "no STABLE OOD result with a CI"}
+    beaten, not_beaten = [], []
+    for name, row in rows.items():
+        if row["equivariant"] or "ci_high" not in row["ood"]:
+            continue
+        (beaten if stable["ci_low"] > row["ood"]["ci_high"] else not_beaten).append(name)
+    return {"decided": True, "beaten": beaten, "not_beaten": not_beaten}

@@ -1,0 +1,132 @@
+"""The benchmark suite's bookkeeping and measures: resumable jobs, aggregates, RESULTS.md,
+re-adaptation after task changes, channel separation, and the ablation networks."""
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from stable_metarl.algorithms.stable import Experiment, train
+from stable_metarl.envs.nonstationary import TaskSchedule
+from stable_metarl.envs.task import Task
+from stable_metarl.eval.channels import channel_probabilities
+from stable_metarl.eval.readaptation import segment_readaptation
+from stable_metarl.eval.results_markdown import results_markdown
+from stable_metarl.eval.suite import METHODS, aggregate, job_config, ood_comparison, run_suite
+from stable_metarl.nn.equivariance import equivariance_error
+from stable_metarl.symmetry import direct_sum
+
+TINY = {
+    "encoder.hidden": 8,
+    "encoder.decoder_hidden": 8,
+    "encoder.batch_size": 32,
+    "sac.hidden": 16,
+    "sac.batch_size": 32,
+    "pearl.hidden": 16,
+    "pearl.meta_batch": 4,
+    "pearl.context_size": 8,
+    "train.epochs": 2,
+    "train.tasks_per_epoch": 4,
+    "train.recon_steps": 2,
+    "train.policy_steps": 3,
+    "train.eval_interval": 1,
+    "train.initial_epochs": 1,
+    "env.num_train_tasks": 6,
+    "env.num_test_tasks": 4,
+    "env.num_ood_tasks": 4,
+}
+
+
+def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_path):
+    results, runs = tmp_path / "results" / "suite", tmp_path / "runs"
+    # a run killed after its first epoch: the suite must resume it, not restart it
+    killed = runs / "toy1d" / "stable" / "seed1"
+    train(job_config("toy1d", "stable", 1, TINY), killed, progress=False, stop_after_epochs=1)
+    first_epoch = (killed / "metrics.jsonl").read_text().splitlines()[0]
+    log = []
+    kw = {"results_dir": results, "runs_dir": runs, "overrides": TINY, "log": log.append}
+    run_suite(["toy1d"], ["stable", "pearl"], [0, 1], **kw)
+    assert sum(x.startswith("done") for x in log) == 4
+    assert (killed / "metrics.jsonl").read_text().splitlines()[0] == first_epoch
+    r = json.loads((results / "toy1d" / "pearl" / "seed0.json").read_text())
+    assert len(r["ood"]["task_scores"]) == 4 and len(r["ood_protocol"]["task_scores"]) == 4
+    log.clear()
+    run_suite(["toy1d"], ["stable", "pearl"], [0, 1], **kw)
+    assert log and all(x.startswith("skip") for x in log)
+
+    suite = aggregate(results)
+    assert (tmp_path / "results" / "suite.json").exists()
+    rows = suite["envs"]["toy1d"]["methods"]
+    assert set(rows) == {"stable", "pearl", "pearl_protocol"}
+    for row in rows.values():
+        assert row["ood"]["ci_low"] <= row["ood"]["iqm"] <= row["ood"]["ci_high"]
+        assert row["seeds"] == [0, 1]
+    md = results_markdown(suite)
+    assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
+
+
+def test_bad_suite_names_fail_before_training(tmp_path):
+    with pytest.raises(ValueError, match="method='nope'"):
+        run_suite(["toy1d"], ["stable", "nope"], [0], results_dir=tmp_path, runs_dir=tmp_path, overrides=TINY)
+    assert not any(tmp_path.iterdir())
+
+
+def test_ood_comparison_needs_non_overlapping_intervals():
+    row = lambda eq, lo, hi: {"equivariant": eq, "ood": {"ci_low": lo, "ci_high": hi, "iqm": (lo + hi) / 2}}  # noqa: E731
+    rows = {"stable": row(True, 0.6, 0.9), "tigr": row(False, -1.0, 0.5), "pearl": row(False, 0.2, 0.65)}
+    assert ood_comparison(rows) == {"decided": True, "beaten": ["tigr"], "not_beaten": ["pearl"]}
+
+
+def test_readaptation_scores_and_extra_steps_on_a_known_trajectory():
+    """Segment 0: goal 2 reached at full speed (score 1, no extra steps); segment 1: goal -1 after
+    the change at step 20, the agent waits 5 steps before moving (5 extra steps)."""
+    step, H = 0.2, 60
+    xs = [min(step * (t + 1), 2.0) for t in range(20)]
+    x = xs[-1]
+    for t in range(40):
+        x = x if t < 5 else max(x - step, -1.0)
+        xs.append(x)
+    next_obs = torch.tensor(xs, dtype=torch.float32)[None, :, None]
+    obs = torch.cat([torch.zeros(1, 1, 1), next_obs[:, :-1]], dim=1)
+    task_index = np.array([[0] * 20 + [1] * 40])
+    ro = SimpleNamespace(obs=obs, next_obs=next_obs, task_index=task_index)
+    sched = TaskSchedule((Task(0, np.array([2.0]), "goal"), Task(0, np.array([-1.0]), "goal")))
+    seg0, seg1 = segment_readaptation(ro, [sched], step, tol=0.1)[0]
+    assert seg0["score"] == pytest.approx(1.0, abs=1e-5) and seg0["extra_steps"] == 0
+    assert seg1["start"] == 20 and seg1["extra_steps"] == 5
+    assert 0.0 < seg1["score"] < 1.0
+    assert H == next_obs.shape[1]
+
+
+def test_channel_probabilities_measure_separation():
+    probs = np.zeros((4, 3, 4))  # 2 channels x 2 clusters
+    probs[:2, :, 0] = 1.0  # goal family -> channel 0
+    probs[2:, :, 3] = 1.0  # velocity family -> channel 1
+    table, sep = channel_probabilities(probs, np.array([0, 0, 1, 1]), 2)
+    assert table == {0: [1.0, 0.0], 1: [0.0, 1.0]} and sep == 1.0
+    _, mixed = channel_probabilities(np.full((4, 3, 4), 0.25), np.array([0, 0, 1, 1]), 2)
+    assert mixed == 0.5
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_every_method_builds_on_toy1d(method):
+    cfg = job_config("toy1d", method, 0, TINY)
+    assert cfg.train.seed == 0
+    if cfg.train.algorithm == "stable":
+        Experiment(cfg)
+
+
+def test_plain_policy_ablation_keeps_the_encoder_equivariant_and_the_policy_plain():
+    agent = Experiment(job_config("toy1d", "abl_plain_policy", 0, TINY)).agent.double()
+    sp = agent.spaces
+    seq = torch.randn(3, 5, sp.transition.dim, dtype=torch.float64)
+    means = lambda s: agent.encoder(s).means.flatten(1)  # noqa: E731
+    orbit_means = sp.orbit_latent.copies(sp.num_channels * sp.num_orbits)
+    assert equivariance_error(means, [sp.transition], [orbit_means], [seq]) < 1e-10
+    state_enc = direct_sum(sp.state, agent.task_rep.rep)
+    x = torch.randn(16, state_enc.dim, dtype=torch.float64)
+    d = sp.state.dim
+    policy_mean = lambda x: agent.policy.distribution(x[:, :d], x[:, d:])[0]  # noqa: E731
+    assert equivariance_error(policy_mean, [state_enc], [sp.action], [x]) > 1e-3
