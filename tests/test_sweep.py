@@ -108,6 +108,13 @@ def test_sweep_writes_best_preset_that_train_accepts(tmp_path):
         run = Path(r["trial_dir"]) / "seed_0"
         assert json.loads((run / "summary.json").read_text())["epochs"] == 3
     assert "| trial | state | objective |" in (sweep_dir / "trials.md").read_text()
+    # the report command plots a sweep next to the runs of its best trial
+    best_run = Path(best["trial_dir"]) / "seed_0"
+    assert main(["report", str(sweep_dir), str(best_run), "--out", str(tmp_path / "report")]) == 0
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert f"Best: trial {best['number']}" in md and "(sweep_sweep.png)" in md and "(score_vs_epoch.png)" in md
+    png = tmp_path / "report" / "sweep_sweep.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
 
 
 def test_diverging_trial_is_failed_not_fatal(tmp_path, monkeypatch):

@@ -165,7 +165,7 @@ def test_report_writes_figures_and_summary(tmp_path):
         png = out / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
         assert f"({name}.png)" in md
-    assert "| run | env | group |" in md and "toy1d" in md
+    assert "| run | env | method |" in md and "| run | toy1d | STABLE | 0 |" in md
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("eval", help="evaluate a run's last checkpoint on its test and OOD tasks")
     p.add_argument("run_dir")
     p.set_defaults(fn=_eval)
-    p = sub.add_parser("report", help="figures and a Markdown summary of one or more runs")
+    p = sub.add_parser("report", help="figures and a Markdown summary of runs and sweeps (RUN_DIR or SWEEP_DIR)")
     p.add_argument("run_dirs", nargs="+")
     p.add_argument("--out", help="output folder (default: RUN_DIR/report of the first run)")
     p.set_defaults(fn=_report)

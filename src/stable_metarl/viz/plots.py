@@ -77,3 +77,48 @@ def encoding_over_episode(rollouts: dict, tasks_by_split: dict, path: Path, max_
     axes[0, 0].legend(fontsize=7, ncol=2)
     axes[1, 0].legend(fontsize=7)
     return _save(fig, path)
+
+
+def sweep_results(summary: dict, path: Path) -> Path:
+    """Objective per trial (running best), objective against each parameter, and importances."""
+    trials = summary["trials"]
+    params = summary["params"]
+    n_panels = 1 + len(params) + (1 if summary.get("importances") else 0)
+    cols = min(3, n_panels)
+    rows = -(-n_panels // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    axes = axes.ravel()
+    done = [t for t in trials if t["state"] == "COMPLETE" and t["objective"] is not None]
+    pruned = [t for t in trials if t["state"] == "PRUNED"]
+    failed = [t for t in trials if t["state"] == "FAIL"]
+    ax = axes[0]
+    if done:
+        nums = [t["number"] for t in done]
+        vals = [t["objective"] for t in done]
+        ax.plot(nums, vals, "o", label="complete")
+        order = np.argsort(nums)
+        ax.step(np.array(nums)[order], np.maximum.accumulate(np.array(vals)[order]), where="post", label="best so far")
+    for group, marker, name in ((pruned, "x", "pruned"), (failed, "v", "failed")):
+        if group:
+            ax.plot([t["number"] for t in group], [0.0] * len(group), marker, label=f"{name} (drawn at 0)")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("objective (last-20 % score)")
+    ax.legend(fontsize=7)
+    for ax, key in zip(axes[1:], params, strict=False):
+        xs = [t["params"].get(key) for t in done]
+        ax.plot(xs, [t["objective"] for t in done], "o")
+        numeric = all(isinstance(x, int | float) for x in xs)
+        if numeric and xs and min(xs) > 0 and max(xs) / min(xs) > 20:
+            ax.set_xscale("log")
+        ax.set_xlabel(key)
+        ax.set_ylabel("objective")
+    used = 1 + len(params)
+    if summary.get("importances"):
+        ax = axes[used]
+        imp = summary["importances"]
+        ax.barh(list(imp), list(imp.values()))
+        ax.set_title("parameter importances (PED-ANOVA)", fontsize=9)
+        used += 1
+    for ax in axes[used:]:
+        ax.axis("off")
+    return _save(fig, path)

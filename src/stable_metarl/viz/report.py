@@ -1,9 +1,15 @@
-"""``stable-metarl report RUN_DIR [...]``: PNG figures and a Markdown summary of runs."""
+"""``stable-metarl report DIR [...]``: PNG figures and a Markdown summary of runs and sweeps.
+
+A DIR holding ``summary.json`` is a run; one holding ``sweep.json`` is a sweep (its trials, the
+objective against each parameter, importances and the best trial).
+"""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+import yaml
 
 from stable_metarl.utils.io import atomic_write_text
 from stable_metarl.viz import plots
@@ -13,17 +19,29 @@ def _metrics(run_dir: Path) -> list[dict]:
     return [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines() if x.strip()]
 
 
-def write_report(run_dirs: list[str | Path], out_dir: str | Path | None = None) -> Path:
+def run_label(run_dir: Path, summary: dict) -> str:
+    """What distinguishes methods: env, algorithm or group, and a non-default policy input."""
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    train = cfg.get("train", {})
+    if train.get("algorithm", "stable") == "pearl":
+        method = "PEARL"
+    else:
+        method = "STABLE" if summary["group"] == "declared" else "trivial group"
+        if train.get("policy_input", "sample") != "sample":
+            method += f", {train['policy_input']} input"
+        if not cfg.get("sac", {}).get("equivariant", True):
+            method += ", plain policy"
+    return f"{summary['env']} / {method}"
+
+
+def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]]:
     from stable_metarl.algorithms.stable import load_experiment
 
-    run_dirs = [Path(r) for r in run_dirs]
-    out = Path(out_dir) if out_dir else run_dirs[0] / "report"
     groups: dict[str, list[list[dict]]] = {}
     rows = []
     for rd in run_dirs:
         summary = json.loads((rd / "summary.json").read_text())
-        label = f"{summary['env']} / {summary['group']}"
-        groups.setdefault(label, []).append(_metrics(rd))
+        groups.setdefault(run_label(rd, summary), []).append(_metrics(rd))
         rows.append((rd, summary))
     figs = [
         plots.learning_curves(groups, out / "score_vs_epoch.png", "epoch"),
@@ -34,9 +52,7 @@ def write_report(run_dirs: list[str | Path], out_dir: str | Path | None = None) 
     figs.append(plots.positions_vs_goals(rollouts, exp.eval_tasks, out / "positions_vs_goals.png"))
     figs.append(plots.encoding_over_episode(rollouts, exp.eval_tasks, out / "encoding.png"))
     lines = [
-        "# Report",
-        "",
-        "| run | env | group | seed | test final | OOD final | test stability | wall clock s |",
+        "| run | env | method | seed | test final | OOD final | test stability | wall clock s |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for rd, s in rows:
@@ -44,8 +60,50 @@ def write_report(run_dirs: list[str | Path], out_dir: str | Path | None = None) 
         nan = float("nan")
         cells = [t.get("final_score", nan), o.get("final_score", nan), t.get("stability", nan)]
         scores = " | ".join(f"{c:.3f}" for c in cells)
-        lines.append(f"| {rd.name} | {s['env']} | {s['group']} | {s['seed']} | {scores} | {s['wall_clock_s']:.0f} |")
+        method = run_label(rd, s).split(" / ", 1)[1]
+        lines.append(f"| {rd.name} | {s['env']} | {method} | {s['seed']} | {scores} | {s['wall_clock_s']:.0f} |")
     lines += ["", f"Trajectories and encodings: first run ({run_dirs[0]}), deterministic policy, zero-shot.", ""]
+    return lines, figs
+
+
+def _sweep_section(sweep_dir: Path, out: Path) -> tuple[list[str], list[Path]]:
+    summary = json.loads((sweep_dir / "sweep.json").read_text())
+    fig = plots.sweep_results(summary, out / f"sweep_{sweep_dir.name}.png")
+    lines = [f"## Sweep {summary['study']} ({summary['sampler']}, seeds {summary['seeds']})", ""]
+    lines.append(f"Objective: {summary['objective']}. Trials by state: {summary['counts']}.")
+    if "best" in summary:
+        b = summary["best"]
+        lines.append(f"Best: trial {b['number']}, objective {b['objective']:.3f}, params `{b['params']}`.")
+    done = sorted(
+        (t for t in summary["trials"] if t["objective"] is not None), key=lambda t: t["objective"], reverse=True
+    )
+    lines += ["", "| trial | objective | peak | " + " | ".join(summary["params"]) + " |"]
+    lines.append("|---|---|---|" + "---|" * len(summary["params"]))
+    for t in done[:10]:
+        vals = " | ".join(f"{t['params'].get(k)}" for k in summary["params"])
+        peak = "—" if t["peak"] is None else f"{t['peak']:.3f}"
+        lines.append(f"| {t['number']} | {t['objective']:.3f} | {peak} | {vals} |")
+    lines.append("")
+    return lines, [fig]
+
+
+def write_report(dirs: list[str | Path], out_dir: str | Path | None = None) -> Path:
+    dirs = [Path(d) for d in dirs]
+    for d in dirs:
+        if not (d / "summary.json").exists() and not (d / "sweep.json").exists():
+            raise FileNotFoundError(f"{d}: neither a finished run (summary.json) nor a sweep (sweep.json)")
+    out = Path(out_dir) if out_dir else dirs[0] / "report"
+    runs = [d for d in dirs if (d / "summary.json").exists()]
+    sweeps = [d for d in dirs if (d / "sweep.json").exists()]
+    lines, figs = ["# Report", ""], []
+    if runs:
+        run_lines, run_figs = _run_section(runs, out)
+        lines += run_lines
+        figs += run_figs
+    for sd in sweeps:
+        sweep_lines, sweep_figs = _sweep_section(sd, out)
+        lines += sweep_lines
+        figs += sweep_figs
     lines += [f"![{f.stem}]({f.name})" for f in figs]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     return out
