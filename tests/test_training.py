@@ -154,6 +154,21 @@ def test_persistent_warmup_holds_one_action_per_episode():
     assert exp.sac_updates == 2 * 5  # updates start with the last warm-up epoch
 
 
+def test_encoder_freezes_after_encoder_epochs_and_its_encodings_stay_valid():
+    exp = Experiment(tiny_cfg(**{"train.encoder_epochs": 2, "train.epochs": 4}))
+    exp.run_epoch()
+    exp.run_epoch()
+    frozen = [p.detach().clone() for p in exp.agent.encoder.parameters()]
+    for _ in range(2):
+        exp.run_epoch()
+    assert all(torch.equal(a, b) for a, b in zip(frozen, exp.agent.encoder.parameters(), strict=True))
+    # the stored encodings of every episode, old and new, are what the frozen encoder computes
+    stored = exp.replay.enc[: exp.replay.size].clone()
+    exp.agent.relabel_buffer(exp.replay)
+    assert torch.allclose(stored, exp.replay.enc[: exp.replay.size], atol=1e-5)
+    assert exp.sac_updates == 4 * 5  # SAC keeps training
+
+
 def test_report_writes_figures_and_summary(tmp_path):
     from stable_metarl.viz.report import write_report
 

@@ -118,6 +118,10 @@ class TrainConfig:
     #: which side the task is on before the policy knows how to move)
     warmup_actions: str = "policy"
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
+    #: epochs with ELBO training; later the encoder is frozen (0: never). Every ELBO epoch moves
+    #: the latent code the policy and critics read (relabeling), so SAC chases a moving input;
+    #: freezing it once the task is inferred lets SAC converge, and saves the ELBO time
+    encoder_epochs: int = 0
     policy_steps: int = 1024  #: SAC updates per epoch
     relabel: str = "buffer"  #: "buffer" (re-encode the whole buffer, CEMRL) or "batch" (per SAC batch, TIGR)
     #: task representation for the policy: "sample" | "belief" | "grid", or "oracle" (the true task
@@ -208,6 +212,7 @@ class ExperimentConfig:
         for key, value in {
             "pearl.kl_weight": self.pearl.kl_weight,
             "pearl.exploration_episodes": self.pearl.exploration_episodes,
+            "train.encoder_epochs": self.train.encoder_epochs,
         }.items():
             if value < 0:
                 raise ConfigError(f"{key}={value!r}: expected a value >= 0")

@@ -115,11 +115,12 @@ class Experiment:
         stats: dict[str, float] = {"train/return": float(ro.returns.mean())}
         if self.epoch + 1 >= tr.initial_epochs:
             t0 = time.perf_counter()
-            for _ in range(tr.recon_steps):
+            train_encoder = tr.encoder_epochs == 0 or self.epoch < tr.encoder_epochs
+            for _ in range(tr.recon_steps if train_encoder else 0):
                 stats.update(self.agent.elbo_step(self.replay))
             times["elbo_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
-            if tr.relabel == "buffer":
+            if tr.relabel == "buffer" and train_encoder:  # a frozen encoder's encodings stay valid
                 self.agent.relabel_buffer(self.replay)
             times["relabel_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
