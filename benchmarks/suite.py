@@ -17,7 +17,7 @@ from pathlib import Path
 
 from stable_metarl.config import parse_overrides
 from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import ENVS, METHODS, aggregate, run_suite
+from stable_metarl.eval.suite import ENVS, METHODS, aggregate, run_suite, write_env_report
 from stable_metarl.utils.io import atomic_write_text
 
 HERE = Path(__file__).parent
@@ -34,6 +34,9 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=Path, default=HERE.parent / "runs" / "suite")
     parser.add_argument("--markdown", type=Path, default=HERE / "RESULTS.md")
     parser.add_argument("--aggregate-only", action="store_true")
+    parser.add_argument(
+        "--figures", type=Path, default=None, help="also write a report per env here (learning curves per method)"
+    )
     args = parser.parse_args(argv)
     k, n = (int(x) for x in args.shard.split("/"))
     if not 0 <= k < n:
@@ -51,6 +54,10 @@ def main(argv=None) -> int:
     suite = aggregate(args.results)
     atomic_write_text(args.markdown, results_markdown(suite))
     print(f"wrote {args.results.parent / 'suite.json'} and {args.markdown}")
+    if args.figures is not None:
+        for env in suite["envs"]:
+            out = write_env_report(args.results, env, args.figures / env)
+            print(f"report: {out / 'report.md'}")
     return 0
 
 

@@ -6,8 +6,10 @@ every finished run (all seeds reported, medians per group). Run two instances wi
 --seeds to use both cores.
 
     python benchmarks/toy1d.py [key=value ...] [--groups declared trivial] [--seeds 0 1 2 3 4]
+        [--preset sweeps/toy1d/best_preset.yaml --name toy1d_sweep_best]
 
-(overrides first: --seeds and --groups take every word after them)
+(overrides first: --seeds and --groups take every word after them). ``--name`` keeps another
+preset's results apart: benchmarks/results/<name>/ and <name>.json, runs in runs/bench_<name>.
 """
 
 from __future__ import annotations
@@ -24,12 +26,11 @@ from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.utils.io import atomic_write_text
 
 RESULTS_DIR = Path(__file__).parent / "results"
-PER_RUN = RESULTS_DIR / "toy1d"
-RUNS = Path(__file__).parent.parent / "runs" / "bench_toy1d"
+RUNS_ROOT = Path(__file__).parent.parent / "runs"
 
 
-def aggregate() -> dict:
-    runs = {p.stem: json.loads(p.read_text()) for p in sorted(PER_RUN.glob("*.json"))}
+def aggregate(name: str = "toy1d") -> dict:
+    runs = {p.stem: json.loads(p.read_text()) for p in sorted((RESULTS_DIR / name).glob("*.json"))}
     out: dict = {"runs": runs}
     for group in sorted({r["group"] for r in runs.values()}):
         done = [r for r in runs.values() if r["group"] == group]
@@ -43,7 +44,7 @@ def aggregate() -> dict:
             "min_ood_stability": float(np.min([r["ood_stability"] for r in done])),
             "max_wall_clock_s": float(np.max([r["wall_clock_s"] for r in done])),
         }
-    atomic_write_text(RESULTS_DIR / "toy1d.json", json.dumps(out, indent=2))
+    atomic_write_text(RESULTS_DIR / f"{name}.json", json.dumps(out, indent=2))
     return out
 
 
@@ -51,21 +52,24 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--groups", nargs="+", default=["declared", "trivial"])
+    parser.add_argument("--preset", default="toy1d", help="preset name or YAML path")
+    parser.add_argument("--name", default="toy1d", help="results name (benchmarks/results/<name>/)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
     overrides = parse_overrides(args.overrides)
     for group in args.groups:
         for seed in args.seeds:
-            path = PER_RUN / f"{group}_seed{seed}.json"
+            path = RESULTS_DIR / args.name / f"{group}_seed{seed}.json"
             if path.exists():
                 continue
-            cfg = apply_overrides(load_preset("toy1d"), {**overrides, "env.group": group, "train.seed": seed})
-            run_dir = RUNS / group / f"seed{seed}"
+            cfg = apply_overrides(load_preset(args.preset), {**overrides, "env.group": group, "train.seed": seed})
+            run_dir = RUNS_ROOT / f"bench_{args.name}" / group / f"seed{seed}"
             resume = (run_dir / "checkpoints" / "last.pt").exists()  # a killed run continues
             s = train(None if resume else cfg.validate(), run_dir, resume=resume, progress=False).summary
             record = {
                 "group": group,
                 "seed": seed,
+                "preset": args.preset,
                 "overrides": overrides,
                 "test_final": s["test"]["final_score"],
                 "ood_final": s["ood"]["final_score"],
@@ -86,7 +90,7 @@ def main(argv=None) -> int:
                 f"stability {record['test_stability']:.3f} ({record['wall_clock_s']:.0f} s)",
                 flush=True,
             )
-            aggregate()
+            aggregate(args.name)
     return 0
 
 

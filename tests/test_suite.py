@@ -14,7 +14,7 @@ from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.readaptation import segment_readaptation
 from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import METHODS, aggregate, job_config, ood_comparison, run_suite
+from stable_metarl.eval.suite import METHODS, aggregate, job_config, ood_comparison, run_suite, write_env_report
 from stable_metarl.nn.equivariance import equivariance_error
 from stable_metarl.symmetry import direct_sum
 
@@ -65,6 +65,8 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
         assert row["seeds"] == [0, 1]
     md = results_markdown(suite)
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
+    report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
+    assert "| toy1d | STABLE | 0 |" in report and "| toy1d | PEARL | 1 |" in report
 
 
 def test_bad_suite_names_fail_before_training(tmp_path):

@@ -231,3 +231,13 @@ def ood_comparison(rows: dict) -> dict:
             continue
         (beaten if stable["ci_low"] > row["ood"]["ci_high"] else not_beaten).append(name)
     return {"decided": True, "beaten": beaten, "not_beaten": not_beaten}
+
+
+def write_env_report(results_dir: Path, env: str, out_dir: Path) -> Path:
+    """``report`` over every finished run of one env: learning curves per method with seed bands,
+    and the trajectories and encodings of STABLE's first seed (or the first run there is)."""
+    from stable_metarl.viz.report import write_report
+
+    results = [json.loads(p.read_text()) for p in sorted((Path(results_dir) / env).glob("*/seed*.json"))]
+    results.sort(key=lambda r: (r["method"] != "stable", r["method"], r["seed"]))
+    return write_report([r["run_dir"] for r in results], out_dir)
