@@ -169,6 +169,17 @@ def test_encoder_freezes_after_encoder_epochs_and_its_encodings_stay_valid():
     assert exp.sac_updates == 4 * 5  # SAC keeps training
 
 
+def test_spread_starts_apply_to_training_episodes_only():
+    exp = Experiment(tiny_cfg(**{"train.start_range": 3.0, "train.epochs": 2}))
+    exp.run_epoch()
+    x0 = exp.replay.obs[:4, 0, 0]
+    assert x0.abs().max() <= 3.0 and x0.std() > 0.3  # spread over [-3, 3], not all at 0
+    _, rollouts = exp.evaluate()
+    assert torch.equal(rollouts["test"].obs[:, 0], torch.zeros_like(rollouts["test"].obs[:, 0]))
+    with pytest.raises(ConfigError, match="train.start_range"):
+        Experiment(tiny_cfg(**{"train.start_range": -1.0}))
+
+
 def test_report_writes_figures_and_summary(tmp_path):
     from stable_metarl.viz.report import write_report
 

@@ -117,6 +117,10 @@ class TrainConfig:
     #: action held for each whole episode: data that travel far, from which the encoder can learn
     #: which side the task is on before the policy knows how to move)
     warmup_actions: str = "policy"
+    #: training episodes of toy envs start at x0 ~ U[-r, r]^d (evaluation always starts at 0):
+    #: the policy then also learns states on the far side of the origin from the goal, where a
+    #: wrong first guess leaves it (the reference's non-equivariant toy config starts in [-1, 1])
+    start_range: float = 0.0
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
     #: epochs with ELBO training; later the encoder is frozen (0: never). Every ELBO epoch moves
     #: the latent code the policy and critics read (relabeling), so SAC chases a moving input;
@@ -213,6 +217,7 @@ class ExperimentConfig:
             "pearl.kl_weight": self.pearl.kl_weight,
             "pearl.exploration_episodes": self.pearl.exploration_episodes,
             "train.encoder_epochs": self.train.encoder_epochs,
+            "train.start_range": self.train.start_range,
         }.items():
             if value < 0:
                 raise ConfigError(f"{key}={value!r}: expected a value >= 0")

@@ -21,8 +21,8 @@ from stable_metarl.inference import (
     elbo_loss,
 )
 from stable_metarl.replay import EpisodicReplay
-from stable_metarl.sac import EnsembleCritic, Policy, SACBatch, SACTrainer
-from stable_metarl.sac.trainer import check_finite, make_adam
+from stable_metarl.sac import EnsembleCritic, Policy, SACBatch
+from stable_metarl.sac.trainer import check_finite, make_adam, sac_trainer_from_config
 from stable_metarl.symmetry import Representation
 
 
@@ -73,18 +73,7 @@ class StableAgent(nn.Module):
             encoding = Representation.trivial(sac_spaces.group, encoding.dim)
         policy = Policy(sac_spaces, encoding, sac.hidden, sac.layers)
         critic = EnsembleCritic(sac_spaces, encoding, sac.hidden, sac.layers)
-        self.sac = SACTrainer(
-            policy,
-            critic,
-            action_dim=self.spaces.action.dim,
-            lr=sac.lr,
-            gamma=sac.gamma,
-            tau=sac.tau,
-            reward_scale=sac.reward_scale,
-            target_entropy_factor=sac.target_entropy_factor,
-            init_alpha=sac.init_alpha,
-            learn_alpha=sac.learn_alpha,
-        )
+        self.sac = sac_trainer_from_config(sac, policy, critic, self.spaces.action.dim)
         self.inference_opt = make_adam(
             list(self.encoder.parameters()) + list(self.decoder.parameters()) + list(self.prior.parameters()), enc.lr
         )

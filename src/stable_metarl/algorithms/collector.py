@@ -38,11 +38,14 @@ def rollout(
     deterministic: bool,
     stochastic_first_action: bool,
     persistent_actions: bool = False,
+    start_states: np.ndarray | None = None,
 ) -> Rollout:
     """``persistent_actions``: every episode holds one uniformly random action throughout (warm-up
-    exploration: it travels far, so the data show which side the task is on)."""
+    exploration: it travels far, so the data show which side the task is on). ``start_states``
+    (B, d): where the episodes start (toy envs; default x = 0)."""
     batched_env.set_tasks(tasks)
-    obs = torch.as_tensor(batched_env.reset(), dtype=torch.float32)
+    start = batched_env.reset() if start_states is None else batched_env.reset(start=start_states)
+    obs = torch.as_tensor(start, dtype=torch.float32)
     B, H, T = batched_env.num_envs, batched_env.horizon, agent.cfg.encoder.window
     d, a_dim = obs.shape[1], agent.spaces.action.dim
     context = torch.zeros(B, T, 2 * d + a_dim + 3)  # rolling window, zeros = before the episode start

@@ -14,21 +14,22 @@ Evaluation, reported separately (``eval/<split>_score`` is the zero-shot one, co
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
 import torch
 from torch import nn
 
+from stable_metarl.algorithms.checkpoint import load_loop_state, loop_state
 from stable_metarl.algorithms.collector import Rollout
+from stable_metarl.algorithms.stable import evaluation_record, pick_tasks
 from stable_metarl.config import ExperimentConfig
 from stable_metarl.envs import make_env
 from stable_metarl.eval.evaluator import rollout_results
 from stable_metarl.inference import build_spaces
 from stable_metarl.replay import EpisodicReplay
-from stable_metarl.sac import EnsembleCritic, Policy, SACBatch, SACTrainer
-from stable_metarl.sac.trainer import make_adam
+from stable_metarl.sac import EnsembleCritic, Policy, SACBatch
+from stable_metarl.sac.trainer import make_adam, sac_trainer_from_config
 from stable_metarl.symmetry import Representation
 
 
@@ -89,17 +90,11 @@ class PearlAgent(nn.Module):
             reward_scale=enc.reward_input_scale,
         )
         encoding = Representation.trivial(self.spaces.group, p.latent_dim)
-        self.sac = SACTrainer(
+        self.sac = sac_trainer_from_config(
+            sac,
             Policy(self.spaces, encoding, sac.hidden, sac.layers),
             EnsembleCritic(self.spaces, encoding, sac.hidden, sac.layers),
-            action_dim=a,
-            lr=sac.lr,
-            gamma=sac.gamma,
-            tau=sac.tau,
-            reward_scale=sac.reward_scale,
-            target_entropy_factor=sac.target_entropy_factor,
-            init_alpha=sac.init_alpha,
-            learn_alpha=sac.learn_alpha,
+            a,
         )
         self.encoder_opt = make_adam(self.encoder.parameters(), p.lr)
 
@@ -221,9 +216,7 @@ class PearlExperiment:
         tr, p = self.cfg.train, self.cfg.pearl
         times: dict[str, float] = {}
         t0 = time.perf_counter()
-        pick = self.rng.choice(
-            len(self.train_tasks), size=tr.tasks_per_epoch, replace=len(self.train_tasks) < tr.tasks_per_epoch
-        )
+        pick = pick_tasks(self)
         tasks = [self.train_tasks[i] for i in pick]
         n = p.latent_dim
         z = torch.randn(len(pick), n)  # prior samples: exploration data
@@ -249,12 +242,7 @@ class PearlExperiment:
         self.epoch += 1
         record = {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates, **stats, **times}
         if self.epoch % tr.eval_interval == 0 or self.epoch == tr.epochs:
-            t0 = time.perf_counter()
-            results, _ = self.evaluate()
-            for split, r in results.items():
-                for k in ("return", "score", "final_distance", "left_origin", "protocol_return", "protocol_score"):
-                    record[f"eval/{split}_{k}"] = r[k]
-            record["eval_s"] = time.perf_counter() - t0
+            record.update(evaluation_record(self))
         return record
 
     def update(self) -> dict[str, float]:
@@ -302,29 +290,9 @@ class PearlExperiment:
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
-        a = self.agent
-        return {
-            "agent": a.state_dict(),
-            "encoder_opt": a.encoder_opt.state_dict(),
-            "policy_opt": a.sac.policy_opt.state_dict(),
-            "critic_opt": a.sac.critic_opt.state_dict(),
-            "alpha_opt": a.sac.alpha_opt.state_dict(),
-            "replay": self.replay.state_dict(),
-            "counters": {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates},
-            "torch_rng": torch.get_rng_state(),
-            "numpy_rng": json.dumps(self.rng.bit_generator.state),
-        }
+        return loop_state(self) | {"encoder_opt": self.agent.encoder_opt.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
-        a = self.agent
-        a.load_state_dict(state["agent"])
-        a.encoder_opt.load_state_dict(state["encoder_opt"])
-        a.sac.policy_opt.load_state_dict(state["policy_opt"])
-        a.sac.critic_opt.load_state_dict(state["critic_opt"])
-        a.sac.alpha_opt.load_state_dict(state["alpha_opt"])
-        self.replay.load_state_dict(state["replay"])
+        load_loop_state(self, state)
+        self.agent.encoder_opt.load_state_dict(state["encoder_opt"])
         self._index_tasks()
-        c = state["counters"]
-        self.epoch, self.env_steps, self.sac_updates = int(c["epoch"]), int(c["env_steps"]), int(c["sac_updates"])
-        torch.set_rng_state(state["torch_rng"])
-        self.rng.bit_generator.state = json.loads(state["numpy_rng"])

@@ -22,10 +22,11 @@ import torch
 import yaml
 
 from stable_metarl.algorithms.agent import StableAgent
-from stable_metarl.algorithms.checkpoint import load_checkpoint, save_checkpoint
+from stable_metarl.algorithms.checkpoint import load_checkpoint, load_loop_state, loop_state, save_checkpoint
 from stable_metarl.algorithms.collector import rollout
 from stable_metarl.config import ConfigError, ExperimentConfig, config_from_dict
 from stable_metarl.envs import make_env
+from stable_metarl.envs.batched import BatchedToyEnv
 from stable_metarl.envs.nonstationary import NonStationaryEnv
 from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.eval.metrics import stability
@@ -70,6 +71,11 @@ class Experiment:
                 f"encoder.decode={cfg.encoder.decode!r} assumes one task per episode, but env.name="
                 f"{cfg.env.name!r} changes the task inside it: use 'window' or 'last'"
             )
+        if cfg.train.start_range > 0 and not isinstance(self.env.batched(1), BatchedToyEnv):
+            raise ConfigError(
+                f"train.start_range={cfg.train.start_range}: spread starts exist for the toy envs only, "
+                f"not env.name={cfg.env.name!r}; use 0"
+            )
         self.agent = StableAgent(cfg, self.env.symmetry)
         self.rng = np.random.default_rng(tr.seed)
         self.train_tasks = self.env.sample_tasks(cfg.env.num_train_tasks, "train", tr.seed)
@@ -96,11 +102,12 @@ class Experiment:
         tr = self.cfg.train
         times: dict[str, float] = {}
         t0 = time.perf_counter()
-        pick = self.rng.choice(
-            len(self.train_tasks), size=tr.tasks_per_epoch, replace=len(self.train_tasks) < tr.tasks_per_epoch
-        )
+        pick = pick_tasks(self)
         tasks = [self.train_tasks[i] for i in pick]
         warmup = self.epoch < tr.initial_epochs and tr.warmup_actions == "persistent"
+        start = None
+        if tr.start_range > 0:
+            start = self.rng.uniform(-tr.start_range, tr.start_range, (len(tasks), self.agent.spaces.state.dim))
         ro = rollout(
             self.agent,
             self.collector_env,
@@ -108,6 +115,7 @@ class Experiment:
             deterministic=False,
             stochastic_first_action=False,
             persistent_actions=warmup,
+            start_states=start,
         )
         self.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
         self.env_steps += ro.rew.numel()
@@ -131,12 +139,7 @@ class Experiment:
         self.epoch += 1
         record = {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates, **stats, **times}
         if self.epoch % tr.eval_interval == 0 or self.epoch == tr.epochs:
-            t0 = time.perf_counter()
-            results, _ = self.evaluate()
-            for split, r in results.items():
-                for k in ("return", "score", "final_distance", "left_origin"):
-                    record[f"eval/{split}_{k}"] = r[k]
-            record["eval_s"] = time.perf_counter() - t0
+            record.update(evaluation_record(self))
         return record
 
     def evaluate(self):
@@ -149,31 +152,28 @@ class Experiment:
 
     # ------------------------------------------------------------------ checkpointing
     def state_dict(self) -> dict:
-        a = self.agent
-        return {
-            "agent": a.state_dict(),
-            "inference_opt": a.inference_opt.state_dict(),
-            "policy_opt": a.sac.policy_opt.state_dict(),
-            "critic_opt": a.sac.critic_opt.state_dict(),
-            "alpha_opt": a.sac.alpha_opt.state_dict(),
-            "replay": self.replay.state_dict(),
-            "counters": {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates},
-            "torch_rng": torch.get_rng_state(),
-            "numpy_rng": json.dumps(self.rng.bit_generator.state),  # big ints: stored as text
-        }
+        return loop_state(self) | {"inference_opt": self.agent.inference_opt.state_dict()}
 
     def load_state_dict(self, state: dict) -> None:
-        a = self.agent
-        a.load_state_dict(state["agent"])
-        a.inference_opt.load_state_dict(state["inference_opt"])
-        a.sac.policy_opt.load_state_dict(state["policy_opt"])
-        a.sac.critic_opt.load_state_dict(state["critic_opt"])
-        a.sac.alpha_opt.load_state_dict(state["alpha_opt"])
-        self.replay.load_state_dict(state["replay"])
-        c = state["counters"]
-        self.epoch, self.env_steps, self.sac_updates = int(c["epoch"]), int(c["env_steps"]), int(c["sac_updates"])
-        torch.set_rng_state(state["torch_rng"])
-        self.rng.bit_generator.state = json.loads(state["numpy_rng"])
+        load_loop_state(self, state)
+        self.agent.inference_opt.load_state_dict(state["inference_opt"])
+
+
+def pick_tasks(exp) -> np.ndarray:
+    """Indices of this epoch's training tasks (without replacement when the pool is big enough)."""
+    n, pool = exp.cfg.train.tasks_per_epoch, len(exp.train_tasks)
+    return exp.rng.choice(pool, size=n, replace=pool < n)
+
+
+def evaluation_record(exp) -> dict:
+    """``eval/<split>_<metric>`` for every scalar metric of ``exp.evaluate()``, and its time."""
+    t0 = time.perf_counter()
+    results, _ = exp.evaluate()
+    record = {
+        f"eval/{split}_{k}": v for split, r in results.items() for k, v in r.items() if isinstance(v, float | int)
+    }
+    record["eval_s"] = time.perf_counter() - t0
+    return record
 
 
 def _read_metrics(path: Path, upto_epoch: int) -> list[dict]:

@@ -41,11 +41,18 @@ class BatchedToyEnv:
         self._targets = np.array([[np.asarray(t.target, dtype=np.float64) for t in q] for q in seqs])
         self.tasks = list(tasks)
 
-    def reset(self) -> np.ndarray:
-        self.x = np.zeros((self.num_envs, self.dim))
+    def reset(self, start: np.ndarray | None = None) -> np.ndarray:
+        """Every episode starts at x = 0, or at ``start`` (B, d) (training with spread starts)."""
+        if start is None:
+            self.x = np.zeros((self.num_envs, self.dim))
+        else:
+            start = np.asarray(start, dtype=np.float64)
+            if start.shape != (self.num_envs, self.dim):
+                raise ValueError(f"reset: start has shape {start.shape}, expected ({self.num_envs}, {self.dim})")
+            self.x = start.copy()
         self.t = 0
         self._index[:] = 0
-        self._anchor[:] = 0.0
+        self._anchor = self.x.copy()
         return self.x.copy()
 
     def active_task_index(self) -> np.ndarray:

@@ -115,3 +115,19 @@ class SACTrainer(torch.nn.Module):
             stats.update(a_stats)
         polyak_update(self.critic, self.target_critic, self.tau)
         return stats
+
+
+def sac_trainer_from_config(sac_cfg, policy: Policy, critic: EnsembleCritic, action_dim: int) -> SACTrainer:
+    """A SACTrainer with the hyperparameters of a ``SACConfig``."""
+    return SACTrainer(
+        policy,
+        critic,
+        action_dim=action_dim,
+        lr=sac_cfg.lr,
+        gamma=sac_cfg.gamma,
+        tau=sac_cfg.tau,
+        reward_scale=sac_cfg.reward_scale,
+        target_entropy_factor=sac_cfg.target_entropy_factor,
+        init_alpha=sac_cfg.init_alpha,
+        learn_alpha=sac_cfg.learn_alpha,
+    )
