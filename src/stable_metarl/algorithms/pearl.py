@@ -22,7 +22,7 @@ from torch import nn
 
 from stable_metarl.algorithms.checkpoint import load_loop_state, loop_state
 from stable_metarl.algorithms.collector import Rollout
-from stable_metarl.algorithms.stable import evaluation_record, pick_tasks
+from stable_metarl.algorithms.stable import evaluation_record, pick_tasks, task_pools
 from stable_metarl.config import ExperimentConfig
 from stable_metarl.envs import make_env
 from stable_metarl.eval.evaluator import rollout_results
@@ -177,11 +177,7 @@ class PearlExperiment:
         self.env = make_env(cfg.env.name)
         self.agent = PearlAgent(cfg, self.env.symmetry)
         self.rng = np.random.default_rng(tr.seed)
-        self.train_tasks = self.env.sample_tasks(cfg.env.num_train_tasks, "train", tr.seed)
-        self.eval_tasks = {
-            "test": self.env.sample_tasks(cfg.env.num_test_tasks, "test", tr.seed),
-            "ood": self.env.sample_tasks(cfg.env.num_ood_tasks, "ood", tr.seed),
-        }
+        self.train_tasks, self.eval_tasks = task_pools(cfg, self.env)
         self.collector_env = self.env.batched(tr.tasks_per_epoch)
         s = self.agent.spaces
         self.replay = EpisodicReplay(

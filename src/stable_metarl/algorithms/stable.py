@@ -78,11 +78,7 @@ class Experiment:
             )
         self.agent = StableAgent(cfg, self.env.symmetry)
         self.rng = np.random.default_rng(tr.seed)
-        self.train_tasks = self.env.sample_tasks(cfg.env.num_train_tasks, "train", tr.seed)
-        self.eval_tasks = {
-            "test": self.env.sample_tasks(cfg.env.num_test_tasks, "test", tr.seed),
-            "ood": self.env.sample_tasks(cfg.env.num_ood_tasks, "ood", tr.seed),
-        }
+        self.train_tasks, self.eval_tasks = task_pools(cfg, self.env)
         self.collector_env = self.env.batched(tr.tasks_per_epoch)
         obs_dim = self.agent.spaces.state.dim
         self.replay = EpisodicReplay(
@@ -157,6 +153,15 @@ class Experiment:
     def load_state_dict(self, state: dict) -> None:
         load_loop_state(self, state)
         self.agent.inference_opt.load_state_dict(state["inference_opt"])
+
+
+def task_pools(cfg: ExperimentConfig, env) -> tuple[list, dict[str, list]]:
+    """The seed's fixed pool of training tasks and its test and OOD evaluation tasks."""
+    seed, e = cfg.train.seed, cfg.env
+    return env.sample_tasks(e.num_train_tasks, "train", seed), {
+        "test": env.sample_tasks(e.num_test_tasks, "test", seed),
+        "ood": env.sample_tasks(e.num_ood_tasks, "ood", seed),
+    }
 
 
 def pick_tasks(exp) -> np.ndarray:
