@@ -1,0 +1,61 @@
+# Best config of sweep 'toy1d' (trial 5, objective 0.6789).
+env:
+  name: toy1d
+  group: declared
+  num_train_tasks: 80
+  num_test_tasks: 20
+  num_ood_tasks: 20
+encoder:
+  context: episode
+  window: 8
+  times_per_episode: 16
+  hidden: 64
+  state_input_scale: 0.1
+  reward_input_scale: 0.1
+  reward_change_scale: 5.0
+  num_channels: 1
+  num_clusters: 4
+  latent_dim: 1
+  tie_orbits: false
+  decoder_hidden: 64
+  scale_decoder: false
+  decode: trajectory
+  objective: em
+  lr: 0.001643003565277645
+  batch_size: 256
+  alpha_kl: 0.001
+  beta_kl: 0.001
+  prior_sigma: 1.8280812852521966
+  prior_range: 4.0
+  learn_prior: false
+  reward_loss_scale: 1.0
+sac:
+  hidden: 64
+  layers: 2
+  lr: 0.0003
+  batch_size: 256
+  gamma: 0.99
+  tau: 0.005
+  reward_scale: 0.1
+  target_entropy_factor: 1.2846124506575813
+  init_alpha: 0.1
+  learn_alpha: true
+train:
+  epochs: 20
+  tasks_per_epoch: 20
+  initial_epochs: 5
+  warmup_actions: persistent
+  recon_steps: 128
+  policy_steps: 1024
+  relabel: buffer
+  policy_input: sample
+  oracle_scale: 0.2
+  grid_resolution: 16
+  grid_range: 6.0
+  symmetry_breaking: latent_sample
+  buffer_episodes: 2000
+  eval_interval: 4
+  checkpoint_interval: 1
+  seed: 0
+  device: cpu
+  threads: 0
