@@ -124,7 +124,7 @@ class TrainConfig:
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
     #: epochs with ELBO training; later the encoder is frozen (0: never). Every ELBO epoch moves
     #: the latent code the policy and critics read (relabeling), so SAC chases a moving input;
-    #: freezing it once the task is inferred lets SAC converge, and saves the ELBO time
+    #: freezing stops that and saves the ELBO time (10 continued Toy1D epochs: no clear effect)
     encoder_epochs: int = 0
     policy_steps: int = 1024  #: SAC updates per epoch
     relabel: str = "buffer"  #: "buffer" (re-encode the whole buffer, CEMRL) or "batch" (per SAC batch, TIGR)
