@@ -22,7 +22,7 @@ from torch import nn
 
 from stable_metarl.algorithms.checkpoint import load_loop_state, loop_state
 from stable_metarl.algorithms.collector import Rollout
-from stable_metarl.algorithms.stable import evaluation_record, pick_tasks, task_pools
+from stable_metarl.algorithms.stable import finish_epoch, pick_tasks, task_pools
 from stable_metarl.config import ExperimentConfig
 from stable_metarl.envs import make_env
 from stable_metarl.eval.evaluator import rollout_results
@@ -235,11 +235,7 @@ class PearlExperiment:
                 stats.update(self.update())
             self.sac_updates += tr.policy_steps
             times["sac_s"] = time.perf_counter() - t0
-        self.epoch += 1
-        record = {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates, **stats, **times}
-        if self.epoch % tr.eval_interval == 0 or self.epoch == tr.epochs:
-            record.update(evaluation_record(self))
-        return record
+        return finish_epoch(self, stats, times)
 
     def update(self) -> dict[str, float]:
         """One SAC update on a meta-batch of tasks, each with z sampled from its own posterior."""

@@ -132,11 +132,7 @@ class Experiment:
                 stats.update(self.agent.sac.update(self.agent.sac_batch(self.replay)))
             self.sac_updates += tr.policy_steps
             times["sac_s"] = time.perf_counter() - t0
-        self.epoch += 1
-        record = {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates, **stats, **times}
-        if self.epoch % tr.eval_interval == 0 or self.epoch == tr.epochs:
-            record.update(evaluation_record(self))
-        return record
+        return finish_epoch(self, stats, times)
 
     def evaluate(self):
         return evaluate(
@@ -168,6 +164,16 @@ def pick_tasks(exp) -> np.ndarray:
     """Indices of this epoch's training tasks (without replacement when the pool is big enough)."""
     n, pool = exp.cfg.train.tasks_per_epoch, len(exp.train_tasks)
     return exp.rng.choice(pool, size=n, replace=pool < n)
+
+
+def finish_epoch(exp, stats: dict, times: dict) -> dict:
+    """Count the epoch and return its metrics record, with an evaluation when one is due."""
+    exp.epoch += 1
+    record = {"epoch": exp.epoch, "env_steps": exp.env_steps, "sac_updates": exp.sac_updates, **stats, **times}
+    tr = exp.cfg.train
+    if exp.epoch % tr.eval_interval == 0 or exp.epoch == tr.epochs:
+        record.update(evaluation_record(exp))
+    return record
 
 
 def evaluation_record(exp) -> dict:
