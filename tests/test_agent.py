@@ -113,11 +113,14 @@ def test_decoder_equivariant(case):
     assert equivariance_error(dec, reps_in, [sp.state, sp.trivial], [s, a, c, z]) < 1e-10
 
 
-@pytest.mark.parametrize("mode", ["sample", "belief", "grid"])
+@pytest.mark.parametrize("mode", ["sample", "sample+confidence", "belief", "grid"])
 @pytest.mark.parametrize("case", CASES)
 def test_task_representation_equivariant(case, mode):
     sp = spaces_for(case)
-    tr = TaskRepresentation(sp, mode, grid_resolution=6, grid_range=3.0)
+    confidence = mode.endswith("+confidence")
+    tr = TaskRepresentation(sp, mode.split("+")[0], grid_resolution=6, grid_range=3.0, confidence=confidence)
+    if confidence:
+        assert tr.dim == sp.num_channels + 2 * sp.latent.dim + 1
     B, C, K, n = 5, sp.num_channels, sp.num_clusters, sp.latent.dim
     torch.manual_seed(0)
     probs = torch.softmax(torch.randn(B, C * K, dtype=torch.float64), -1)

@@ -169,6 +169,21 @@ def test_encoder_freezes_after_encoder_epochs_and_its_encodings_stay_valid():
     assert exp.sac_updates == 4 * 5  # SAC keeps training
 
 
+def test_initial_recon_steps_pretrain_the_encoder_once_before_the_first_update():
+    exp = Experiment(tiny_cfg(**{"train.initial_recon_steps": 7, "train.epochs": 4, "train.initial_epochs": 2}))
+    calls = []
+    real = exp.agent.elbo_step
+    exp.agent.elbo_step = lambda replay: calls.append(exp.epoch) or real(replay)
+    for _ in range(4):
+        exp.run_epoch()
+    per_epoch = [calls.count(e) for e in range(4)]
+    first = exp.cfg.train.initial_epochs - 1
+    R = exp.cfg.train.recon_steps
+    assert per_epoch == [0] * first + [R + 7] + [R] * (3 - first)
+    with pytest.raises(ConfigError, match="train.initial_recon_steps"):
+        Experiment(tiny_cfg(**{"train.initial_recon_steps": -1}))
+
+
 def test_spread_starts_apply_to_training_episodes_only():
     exp = Experiment(tiny_cfg(**{"train.start_range": 3.0, "train.epochs": 2}))
     exp.run_epoch()

@@ -122,6 +122,9 @@ class TrainConfig:
     #: wrong first guess leaves it (the reference's non-equivariant toy config starts in [-1, 1])
     start_range: float = 0.0
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
+    #: extra ELBO steps on the warm-up data before the first SAC update (encoder pretraining):
+    #: SAC then starts on a latent code that already means something and moves less afterwards
+    initial_recon_steps: int = 0
     #: epochs with ELBO training; later the encoder is frozen (0: never). Every ELBO epoch moves
     #: the latent code the policy and critics read (relabeling), so SAC chases a moving input;
     #: freezing stops that and saves the ELBO time (10 continued Toy1D epochs: no clear effect)
@@ -131,6 +134,9 @@ class TrainConfig:
     #: task representation for the policy: "sample" | "belief" | "grid", or "oracle" (the true task
     #: parameter and family: the upper bound task inference can approach, and a pipeline check)
     policy_input: str = "sample"
+    #: policy_input="sample": also give the policy the sampled component's probability and log-std,
+    #: so it can tell a prior draw (episode start) from a sharp posterior
+    sample_confidence: bool = False
     oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
     grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis
@@ -217,6 +223,7 @@ class ExperimentConfig:
             "pearl.kl_weight": self.pearl.kl_weight,
             "pearl.exploration_episodes": self.pearl.exploration_episodes,
             "train.encoder_epochs": self.train.encoder_epochs,
+            "train.initial_recon_steps": self.train.initial_recon_steps,
             "train.start_range": self.train.start_range,
         }.items():
             if value < 0:

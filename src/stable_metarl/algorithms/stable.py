@@ -120,7 +120,10 @@ class Experiment:
         if self.epoch + 1 >= tr.initial_epochs:
             t0 = time.perf_counter()
             train_encoder = tr.encoder_epochs == 0 or self.epoch < tr.encoder_epochs
-            for _ in range(tr.recon_steps if train_encoder else 0):
+            steps = tr.recon_steps if train_encoder else 0
+            if self.epoch + 1 == max(tr.initial_epochs, 1):  # the first update epoch: pretrain on the warm-up data
+                steps += tr.initial_recon_steps
+            for _ in range(steps):
                 stats.update(self.agent.elbo_step(self.replay))
             times["elbo_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()

@@ -24,13 +24,21 @@ class TaskRepresentation:
         grid_resolution: int = 16,
         grid_range: float = 6.0,
         oracle_scale: float = 0.2,
+        confidence: bool = False,
     ) -> None:
         if mode not in ("sample", "belief", "grid", "oracle"):
             raise ValueError(f"policy_input={mode!r}: expected 'sample', 'belief', 'grid' or 'oracle'")
         self.spaces, self.mode, self.oracle_scale = spaces, mode, oracle_scale
+        # ``sample`` + confidence: also the sampled component's probability (invariant) and log-std
+        # (abs of the latent rep). A bare sample looks the same whether it came from the prior at
+        # the episode start or from a sharp posterior; near the start state the policy then learns
+        # to ignore z, which is what strands it there when the goal is near.
+        self.confidence = confidence and mode == "sample"
         C, O = spaces.num_channels, spaces.num_orbits
         if mode in ("sample", "oracle"):  # one-hot channel (+) a point in the latent space
             self.rep = direct_sum(spaces.channels, spaces.latent)
+            if self.confidence:
+                self.rep = direct_sum(self.rep, spaces.trivial, spaces.latent.abs())
         elif mode == "belief":
             self.rep = direct_sum(
                 spaces.clusters.copies(C),
@@ -99,7 +107,10 @@ class TaskRepresentation:
             mean = post.means.reshape(B, C * K, n)[torch.arange(B), idx]
             var = post.vars.reshape(B, C * K, n)[torch.arange(B), idx]
             c = torch.nn.functional.one_hot(idx // K, C).to(mean.dtype)
-            return torch.cat([c, mean + var.sqrt() * eps], dim=-1)
+            out = [c, mean + var.sqrt() * eps]
+            if self.confidence:
+                out += [flat[torch.arange(B), idx][:, None], 0.5 * torch.log(var)]
+            return torch.cat(out, dim=-1)
         if self.mode == "belief":
             return torch.cat([post.probs.reshape(B, -1), post.means.reshape(B, -1), post.vars.reshape(B, -1)], dim=-1)
         grid = self.grid.to(post.means)  # (M, n)
