@@ -135,8 +135,9 @@ class TrainConfig:
     #: parameter and family: the upper bound task inference can approach, and a pipeline check)
     policy_input: str = "sample"
     #: policy_input="sample": also give the policy the sampled component's probability and log-std,
-    #: so it can tell a prior draw (episode start) from a sharp posterior
-    sample_confidence: bool = False
+    #: so it can tell a prior draw (episode start) from a sharp posterior. Without it, Toy1D's
+    #: equivariant agent stalls near x = 0 on small goals (benchmarks/results/toy1d_v1_*)
+    sample_confidence: bool = True
     oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
     grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis
