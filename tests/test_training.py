@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 import torch
+import yaml
 
-from stable_metarl.algorithms.stable import Experiment, TrainingDiverged, train
+from stable_metarl.algorithms.stable import Experiment, TrainingDiverged, load_experiment, train
 from stable_metarl.cli import main
 from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides
 
@@ -182,6 +183,17 @@ def test_initial_recon_steps_pretrain_the_encoder_once_before_the_first_update()
     assert per_epoch == [0] * first + [R + 7] + [R] * (3 - first)
     with pytest.raises(ConfigError, match="train.initial_recon_steps"):
         Experiment(tiny_cfg(**{"train.initial_recon_steps": -1}))
+
+
+def test_run_saved_before_a_default_changed_still_loads(tmp_path):
+    cfg = tiny_cfg(**{"train.sample_confidence": False, "train.epochs": 1})
+    train(cfg, tmp_path / "old", progress=False)
+    saved = yaml.safe_load((tmp_path / "old" / "config.yaml").read_text())
+    del saved["train"]["sample_confidence"]  # as written before the key existed
+    (tmp_path / "old" / "config.yaml").write_text(yaml.safe_dump(saved))
+    exp = load_experiment(tmp_path / "old")
+    assert exp.cfg.train.sample_confidence is False
+    assert ExperimentConfig().train.sample_confidence is True
 
 
 def test_spread_starts_apply_to_training_episodes_only():

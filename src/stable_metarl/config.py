@@ -305,8 +305,15 @@ def load_preset(name_or_path: str) -> ExperimentConfig:
     return apply_overrides(ExperimentConfig(), flatten(data))
 
 
+#: keys whose default changed after run directories were written: a saved config without the key
+#: was trained with the old value, so resuming or evaluating it must keep that value
+CHANGED_DEFAULTS = {"train.sample_confidence": False}
+
+
 def config_from_dict(data: dict) -> ExperimentConfig:
-    return apply_overrides(ExperimentConfig(), flatten(data)).validate()
+    """A saved run config (config.yaml) -> the config that run was trained with."""
+    flat = flatten(data)
+    return apply_overrides(ExperimentConfig(), {**CHANGED_DEFAULTS, **flat}).validate()
 
 
 def parse_overrides(items: list[str]) -> dict[str, str]:

@@ -2,7 +2,10 @@
 # What made the equivariant agent learn (benchmarks/results/toy1d_diagnostics, the issue 5 note):
 # the EM objective (a confident wrong side still gets corrected), decoding the whole episode
 # (the belief must predict where rewards will be), the reward change as an encoder input, and
-# warm-up episodes that hold one random action (data that show the goal's side).
+# warm-up episodes that hold one random action (data that show the goal's side); and, a library
+# default since, the sampled component's probability and log-std as policy inputs
+# (train.sample_confidence: without them the policy cannot tell a prior draw at the episode start
+# from a sharp posterior, learns to ignore z near x = 0, and strands small goals there).
 env:
   name: toy1d
   group: declared
