@@ -7,6 +7,10 @@ benchmarks/RESULTS.md are rewritten from every result on disk.
 
     python benchmarks/suite.py --envs toy1d toy2d --methods stable tigr pearl --seeds 0 1 2 3 4
         [--set train.epochs=20 ...] [--shard 0/2] [--aggregate-only]
+        [--adopt toy1d/stable=runs/bench_toy1d/declared]
+
+``--adopt ENV/METHOD=DIR`` reuses the finished runs DIR/seed<S> (of benchmarks/toy1d.py, say)
+as those jobs' runs when their configs equal the jobs' configs key by key; it refuses otherwise.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from pathlib import Path
 
 from stable_metarl.config import parse_overrides
 from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import ENVS, METHODS, aggregate, run_suite, write_env_report
+from stable_metarl.eval.suite import ENVS, METHODS, adopt_run, aggregate, run_suite, write_env_report
 from stable_metarl.utils.io import atomic_write_text
 
 HERE = Path(__file__).parent
@@ -34,6 +38,7 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=Path, default=HERE.parent / "runs" / "suite")
     parser.add_argument("--markdown", type=Path, default=HERE / "RESULTS.md")
     parser.add_argument("--aggregate-only", action="store_true")
+    parser.add_argument("--adopt", action="append", default=[], metavar="ENV/METHOD=DIR")
     parser.add_argument(
         "--figures", type=Path, default=None, help="also write a report per env here (learning curves per method)"
     )
@@ -41,6 +46,16 @@ def main(argv=None) -> int:
     k, n = (int(x) for x in args.shard.split("/"))
     if not 0 <= k < n:
         parser.error(f"--shard {args.shard}: expected k/n with 0 <= k < n")
+    overrides = parse_overrides(args.overrides)
+    for item in args.adopt:
+        job, _, source = item.partition("=")
+        env, _, method = job.partition("/")
+        for seed in args.seeds:
+            src = Path(source) / f"seed{seed}"
+            dest = args.runs / env / method / f"seed{seed}"
+            if src.exists() and not dest.exists():
+                dest = adopt_run(env, method, seed, src, runs_dir=args.runs, overrides=overrides)
+                print(f"adopt {src} -> {dest}")
     if not args.aggregate_only:
         run_suite(
             args.envs,
@@ -48,7 +63,7 @@ def main(argv=None) -> int:
             args.seeds,
             results_dir=args.results,
             runs_dir=args.runs,
-            overrides=parse_overrides(args.overrides),
+            overrides=overrides,
             shard=(k, n),
         )
     suite = aggregate(args.results)

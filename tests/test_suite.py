@@ -14,7 +14,15 @@ from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.readaptation import segment_readaptation
 from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import METHODS, aggregate, job_config, ood_comparison, run_suite, write_env_report
+from stable_metarl.eval.suite import (
+    METHODS,
+    adopt_run,
+    aggregate,
+    job_config,
+    ood_comparison,
+    run_suite,
+    write_env_report,
+)
 from stable_metarl.nn.equivariance import equivariance_error
 from stable_metarl.symmetry import direct_sum
 
@@ -67,6 +75,26 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
     report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
     assert "| toy1d | STABLE | 0 |" in report and "| toy1d | PEARL | 1 |" in report
+
+
+def test_adopted_run_is_used_as_is_and_a_different_config_is_refused(tmp_path):
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    elsewhere = tmp_path / "bench" / "seed0"
+    train(job_config("toy1d", "stable", 0, TINY), elsewhere, progress=False)
+    adopt_run("toy1d", "stable", 0, elsewhere, runs_dir=runs, overrides=TINY)
+    log = []
+    run_suite(["toy1d"], ["stable"], [0], results_dir=results, runs_dir=runs, overrides=TINY, log=log.append)
+    adopted = runs / "toy1d" / "stable" / "seed0"
+    # no epoch was trained again: the metrics are the source run's
+    assert (adopted / "metrics.jsonl").read_text() == (elsewhere / "metrics.jsonl").read_text()
+    assert (
+        json.loads((results / "toy1d" / "stable" / "seed0.json").read_text())["test"]["final"]
+        == json.loads((elsewhere / "summary.json").read_text())["test"]["final_score"]
+    )
+    with pytest.raises(ValueError, match="config differs.*sac.hidden"):
+        adopt_run("toy1d", "stable", 1, elsewhere, runs_dir=runs, overrides={**TINY, "sac.hidden": 32})
+    with pytest.raises(ValueError, match="config differs.*env.group"):
+        adopt_run("toy1d", "tigr", 0, elsewhere, runs_dir=runs, overrides=TINY)
 
 
 def test_bad_suite_names_fail_before_training(tmp_path):

@@ -139,6 +139,34 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
     return out
 
 
+def adopt_run(env: str, method: str, seed: int, source: Path, *, runs_dir: Path, overrides: dict) -> Path:
+    """Reuse a finished run trained elsewhere (e.g. by benchmarks/toy1d.py) as this job's run.
+
+    Only if its saved config equals the job's config key by key (the run is then the one the
+    suite would train: training is deterministic on CPU); otherwise a ValueError names the keys
+    that differ. The run directory is copied, so the source stays untouched.
+    """
+    import dataclasses
+
+    import yaml
+
+    from stable_metarl.config import config_from_dict, flatten
+
+    source = Path(source)
+    if not (source / "summary.json").exists():
+        raise ValueError(f"adopt {source}: not a finished run (no summary.json)")
+    want = flatten(dataclasses.asdict(job_config(env, method, seed, overrides)))
+    have = flatten(dataclasses.asdict(config_from_dict(yaml.safe_load((source / "config.yaml").read_text()))))
+    differ = {k: (have.get(k), v) for k, v in want.items() if have.get(k) != v}
+    if differ:
+        raise ValueError(f"adopt {source} as {env}/{method}/seed{seed}: config differs (run, job): {differ}")
+    dest = Path(runs_dir) / env / method / f"seed{seed}"
+    if dest.exists():
+        raise ValueError(f"adopt {source}: {dest} exists already")
+    shutil.copytree(source, dest)
+    return dest
+
+
 def run_suite(
     envs: list[str],
     methods: list[str],
