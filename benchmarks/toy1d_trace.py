@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.collector import rollout
 from stable_metarl.algorithms.stable import load_experiment
 from stable_metarl.utils.io import atomic_write_text
 
@@ -31,10 +30,10 @@ def main(argv=None) -> int:
     parser.add_argument("--goals", type=int, default=8)
     parser.add_argument("--split", default="test", choices=["test", "ood"])
     args = parser.parse_args(argv)
-    torch.manual_seed(0)  # the episode's latent-sampling noise, as in toy1d_task_scores.py
+    torch.manual_seed(0)  # the episode's latent-sampling noise: the episodes toy1d_task_scores.py scores
     exp = load_experiment(args.run_dir)
     tasks = exp.eval_tasks[args.split]
-    ro = rollout(exp.agent, exp.env.batched(len(tasks)), tasks, deterministic=True, stochastic_first_action=False)
+    ro = exp.evaluate()[1][args.split]
     goals = np.array([float(t.target[0]) for t in tasks])
     out = []
     for i in np.argsort(np.abs(goals))[: args.goals]:

@@ -316,6 +316,11 @@ def config_from_dict(data: dict) -> ExperimentConfig:
     return apply_overrides(ExperimentConfig(), {**CHANGED_DEFAULTS, **flat}).validate()
 
 
+def load_run_config(run_dir: str | Path) -> ExperimentConfig:
+    """The config a run directory was trained with (its config.yaml)."""
+    return config_from_dict(yaml.safe_load((Path(run_dir) / "config.yaml").read_text()))
+
+
 def parse_overrides(items: list[str]) -> dict[str, str]:
     out = {}
     for item in items:

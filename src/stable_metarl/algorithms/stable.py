@@ -24,7 +24,7 @@ import yaml
 from stable_metarl.algorithms.agent import StableAgent
 from stable_metarl.algorithms.checkpoint import load_checkpoint, load_loop_state, loop_state, save_checkpoint
 from stable_metarl.algorithms.collector import rollout
-from stable_metarl.config import ConfigError, ExperimentConfig, config_from_dict
+from stable_metarl.config import ConfigError, ExperimentConfig, load_run_config
 from stable_metarl.envs import make_env
 from stable_metarl.envs.batched import BatchedToyEnv
 from stable_metarl.envs.nonstationary import NonStationaryEnv
@@ -248,7 +248,7 @@ class TrainingRun:
         if resume:
             if not self.ckpt.exists():
                 raise FileNotFoundError(f"--resume: no checkpoint at {self.ckpt}")
-            cfg = config_from_dict(yaml.safe_load((self.run_dir / "config.yaml").read_text()))
+            cfg = load_run_config(self.run_dir)
         assert cfg is not None, "a new run needs a config"
         self.cfg = cfg
         self.exp = make_experiment(cfg)
@@ -347,8 +347,7 @@ def make_experiment(cfg: ExperimentConfig):
 
 def load_experiment(run_dir: str | Path) -> Experiment:
     run_dir = Path(run_dir)
-    cfg = config_from_dict(yaml.safe_load((run_dir / "config.yaml").read_text()))
-    exp = make_experiment(cfg)
+    exp = make_experiment(load_run_config(run_dir))
     exp.load_state_dict(load_checkpoint(run_dir / "checkpoints" / "last.pt"))
     return exp
 

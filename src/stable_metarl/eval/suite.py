@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stable_metarl.config import apply_overrides, load_preset
+from stable_metarl.config import apply_overrides, flatten, load_preset, load_run_config
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.metrics import iqm, stratified_bootstrap_ci
 from stable_metarl.eval.readaptation import segment_readaptation, summarize_readaptation
@@ -146,17 +146,11 @@ def adopt_run(env: str, method: str, seed: int, source: Path, *, runs_dir: Path,
     suite would train: training is deterministic on CPU); otherwise a ValueError names the keys
     that differ. The run directory is copied, so the source stays untouched.
     """
-    import dataclasses
-
-    import yaml
-
-    from stable_metarl.config import config_from_dict, flatten
-
     source = Path(source)
     if not (source / "summary.json").exists():
         raise ValueError(f"adopt {source}: not a finished run (no summary.json)")
-    want = flatten(dataclasses.asdict(job_config(env, method, seed, overrides)))
-    have = flatten(dataclasses.asdict(config_from_dict(yaml.safe_load((source / "config.yaml").read_text()))))
+    want = flatten(job_config(env, method, seed, overrides).to_dict())
+    have = flatten(load_run_config(source).to_dict())
     differ = {k: (have.get(k), v) for k, v in want.items() if have.get(k) != v}
     if differ:
         raise ValueError(f"adopt {source} as {env}/{method}/seed{seed}: config differs (run, job): {differ}")
