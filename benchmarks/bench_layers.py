@@ -1,7 +1,8 @@
 """Equivariant layers against plain torch layers of the same width, in the same process.
 
-Writes benchmarks/results/layers.json and prints a table. Every time is the median of
-``--repeats`` repetitions; ratios are equivariant / plain.
+Writes benchmarks/results/layers.json and prints a table. Equivariant and plain calls are
+timed alternately, ``--repeats`` times; a ratio (equivariant / plain) is the median of the
+per-repeat ratios, shown with their min and max.
 
     python benchmarks/bench_layers.py [--repeats 7]
 """
@@ -27,16 +28,27 @@ BATCH = 256
 WIDTH = 256
 
 
-def timed(fn, repeats: int, inner: int) -> tuple[float, float]:
-    """Median and spread (max - min) of the time per call, in ms."""
-    fn()  # warm-up
-    samples = []
+def paired(fn_eq, fn_plain, repeats: int, inner: int) -> dict:
+    """Times both alternately, so that load drifting over the run hits both alike.
+
+    The ratio is the median of the per-repeat ratios; its spread is their min and max.
+    """
+    fn_eq(), fn_plain()  # warm-up
+    eq, plain = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        samples.append((time.perf_counter() - t) / inner * 1e3)
-    return statistics.median(samples), max(samples) - min(samples)
+        for fn, samples in ((fn_eq, eq), (fn_plain, plain)):
+            t = time.perf_counter()
+            for _ in range(inner):
+                fn()
+            samples.append((time.perf_counter() - t) / inner * 1e3)
+    ratios = [a / b for a, b in zip(eq, plain, strict=True)]
+    return {
+        "equivariant_ms": statistics.median(eq),
+        "plain_ms": statistics.median(plain),
+        "ratio": statistics.median(ratios),
+        "ratio_min": min(ratios),
+        "ratio_max": max(ratios),
+    }
 
 
 def plain_mlp(d_in: int, width: int, d_out: int) -> nn.Module:
@@ -77,32 +89,20 @@ def bench_group(name: str, group, repeats: int) -> dict:
     row["basis_build_ms_per_layer"] = build_ms
     eq.train()
     plain.train()
-    te, se = timed(train_step(eq, x), repeats, 20)
-    tp, sp = timed(train_step(plain, x), repeats, 20)
-    row["mlp_train_ms"] = {"equivariant": te, "plain": tp, "spread_eq": se, "spread_plain": sp}
-    row["mlp_train_ratio"] = te / tp
+    row["mlp_train"] = paired(train_step(eq, x), train_step(plain, x), repeats, 20)
     eq.eval()
     plain.eval()
-    te, se = timed(eval_step(eq, x), repeats, 50)
-    tp, sp = timed(eval_step(plain, x), repeats, 50)
-    row["mlp_eval_ms"] = {"equivariant": te, "plain": tp, "spread_eq": se, "spread_plain": sp}
-    row["mlp_eval_ratio"] = te / tp
+    row["mlp_eval"] = paired(eval_step(eq, x), eval_step(plain, x), repeats, 50)
 
     # GRU over 32 steps: input is defining + trivial, hidden the same 256-unit regular copies.
     gin = Representation.defining(group) + Representation.trivial(group)
     egru = EquivariantGRU(gin, hidden)
     pgru = nn.GRU(gin.dim, hidden.dim, batch_first=True)
     seq = torch.randn(BATCH, 32, gin.dim)
-    te, se = timed(train_step(egru, seq), repeats, 3)
-    tp, sp = timed(train_step(pgru, seq), repeats, 3)
-    row["gru_train_ms"] = {"equivariant": te, "plain": tp, "spread_eq": se, "spread_plain": sp}
-    row["gru_train_ratio"] = te / tp
+    row["gru_train"] = paired(train_step(egru, seq), train_step(pgru, seq), repeats, 3)
     egru.eval()
     pgru.eval()
-    te, se = timed(eval_step(egru, seq), repeats, 5)
-    tp, sp = timed(eval_step(pgru, seq), repeats, 5)
-    row["gru_eval_ms"] = {"equivariant": te, "plain": tp, "spread_eq": se, "spread_plain": sp}
-    row["gru_eval_ratio"] = te / tp
+    row["gru_eval"] = paired(eval_step(egru, seq), eval_step(pgru, seq), repeats, 5)
     return row
 
 
@@ -124,11 +124,12 @@ def main(argv=None) -> int:
     tmp = RESULTS.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(out, indent=2))
     os.replace(tmp, RESULTS)
-    cols = ["param_ratio", "mlp_eval_ratio", "mlp_train_ratio", "gru_eval_ratio", "gru_train_ratio"]
-    print(f"| group | units | {' | '.join(cols)} | basis ms/layer |")
-    print("|" + "---|" * (len(cols) + 3))
+    cols = ["mlp_eval", "mlp_train", "gru_eval", "gru_train"]
+    print(f"| group | units | param_ratio | {' | '.join(c + ' ratio [min, max]' for c in cols)} | basis ms/layer |")
+    print("|" + "---|" * (len(cols) + 4))
     for r in rows:
-        vals = " | ".join(f"{r[c]:.3f}" for c in cols)
+        vals = " | ".join(f"{r[c]['ratio']:.3f} [{r[c]['ratio_min']:.2f}, {r[c]['ratio_max']:.2f}]" for c in cols)
+        vals = f"{r['param_ratio']:.3f} | {vals}"
         label = f"{r['group']} ({r['copies']} regular copies)"
         print(f"| {label} | {r['width']} | {vals} | {r['basis_build_ms_per_layer']:.1f} |")
     return 0
