@@ -97,6 +97,23 @@ def test_adopted_run_is_used_as_is_and_a_different_config_is_refused(tmp_path):
         adopt_run("toy1d", "tigr", 0, elsewhere, runs_dir=runs, overrides=TINY)
 
 
+def test_a_result_or_run_made_with_another_config_is_refused(tmp_path):
+    results, runs = tmp_path / "results", tmp_path / "runs"
+    tiny = {**TINY, "train.epochs": 1}
+    kw = {"results_dir": results, "runs_dir": runs, "log": lambda _: None}
+    run_suite(["toy1d"], ["stable"], [0], overrides=tiny, **kw)
+    log = []
+    # thread count does not change results: the result is reused
+    run_suite(["toy1d"], ["stable"], [0], overrides={**tiny, "train.threads": 2}, **{**kw, "log": log.append})
+    assert log == ["skip toy1d/stable/seed0: result on disk"]
+    with pytest.raises(ValueError, match="result .*seed0.json was made with another config.*sac.gamma"):
+        run_suite(["toy1d"], ["stable"], [0], overrides={**tiny, "sac.gamma": 0.5}, **kw)
+    # a killed run (checkpoint, no result) with another config is not resumed either
+    train(job_config("toy1d", "stable", 1, tiny), runs / "toy1d" / "stable" / "seed1", progress=False)
+    with pytest.raises(ValueError, match="run .*seed1 was made with another config.*sac.hidden"):
+        run_suite(["toy1d"], ["stable"], [1], overrides={**tiny, "sac.hidden": 32}, **kw)
+
+
 def test_bad_suite_names_fail_before_training(tmp_path):
     with pytest.raises(ValueError, match="method='nope'"):
         run_suite(["toy1d"], ["stable", "nope"], [0], results_dir=tmp_path, runs_dir=tmp_path, overrides=TINY)

@@ -75,6 +75,24 @@ def result_path(results_dir: Path, env: str, method: str, seed: int) -> Path:
     return Path(results_dir) / env / method / f"seed{seed}.json"
 
 
+#: keys that do not change what a run computes (1 and 2 threads gave identical Toy1D scores)
+_NOT_RESULT_KEYS = {"train.threads", "train.checkpoint_interval"}
+
+
+def config_differences(have: dict, want: dict) -> dict:
+    """{key: (have, want)} for every flattened config key whose values differ."""
+    return {k: (have.get(k), v) for k, v in want.items() if k not in _NOT_RESULT_KEYS and have.get(k) != v}
+
+
+def check_stale(what: str, have: dict, cfg) -> None:
+    """Refuse to reuse a result or run made with another config (after a preset changed, say)."""
+    differ = config_differences(have, flatten(cfg.to_dict()))
+    if differ:
+        raise ValueError(
+            f"{what} was made with another config (it, job): {differ}; move it away to rerun the job"
+        )
+
+
 def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Path, overrides: dict) -> dict:
     """Train (or resume) one job and write its result file; returns the result."""
     from stable_metarl.algorithms.stable import load_experiment, train
@@ -83,6 +101,7 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
     run_dir = Path(runs_dir) / env / method / f"seed{seed}"
     ckpt = run_dir / "checkpoints" / "last.pt"
     if ckpt.exists() and (run_dir / "config.yaml").exists():
+        check_stale(f"run {run_dir}", flatten(load_run_config(run_dir).to_dict()), cfg)
         res = train(None, run_dir, resume=True, progress=False)
     else:
         if run_dir.exists():  # a run that died before its first checkpoint
@@ -100,6 +119,7 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
         "env_steps": s.get("env_steps", 0),
         "eval_epochs": s["eval_epochs"],
         "run_dir": str(run_dir),
+        "config": flatten(cfg.to_dict()),  # what a later suite run checks before reusing this result
     }
     for split in ("test", "ood"):
         out[split] = {
@@ -150,8 +170,7 @@ def adopt_run(env: str, method: str, seed: int, source: Path, *, runs_dir: Path,
     if not (source / "summary.json").exists():
         raise ValueError(f"adopt {source}: not a finished run (no summary.json)")
     want = flatten(job_config(env, method, seed, overrides).to_dict())
-    have = flatten(load_run_config(source).to_dict())
-    differ = {k: (have.get(k), v) for k, v in want.items() if have.get(k) != v}
+    differ = config_differences(flatten(load_run_config(source).to_dict()), want)
     if differ:
         raise ValueError(f"adopt {source} as {env}/{method}/seed{seed}: config differs (run, job): {differ}")
     dest = Path(runs_dir) / env / method / f"seed{seed}"
@@ -172,7 +191,11 @@ def run_suite(
     shard: tuple[int, int] = (0, 1),
     log=print,
 ) -> list[dict]:
-    """Run every missing job of this shard (jobs[k::n]); existing result files are skipped."""
+    """Run every missing job of this shard (jobs[k::n]); existing result files are skipped.
+
+    A result (or a killed run) made with another config than the job's raises ValueError
+    naming the keys, so that a changed preset never mixes old and new runs in one table.
+    """
     overrides = overrides or {}
     jobs = [(e, m, s) for e in envs for m in methods for s in seeds]
     for e, m, s in jobs:
@@ -180,14 +203,28 @@ def run_suite(
     k, n = shard
     done = []
     for e, m, s in jobs[k::n]:
-        if result_path(results_dir, e, m, s).exists():
-            log(f"skip {e}/{m}/seed{s}: result on disk")
+        path = result_path(results_dir, e, m, s)
+        if path.exists():
+            saved = _saved_config(path, Path(runs_dir) / e / m / f"seed{s}")
+            if saved is None:
+                log(f"skip {e}/{m}/seed{s}: result on disk (made before results kept their config: unchecked)")
+            else:
+                check_stale(f"result {path}", saved, job_config(e, m, s, overrides))
+                log(f"skip {e}/{m}/seed{s}: result on disk")
             continue
         log(f"run  {e}/{m}/seed{s}")
         r = run_job(e, m, s, results_dir=results_dir, runs_dir=runs_dir, overrides=overrides)
         log(f"done {e}/{m}/seed{s}: test {r['test']['final']:.3f}  OOD {r['ood']['final']:.3f}")
         done.append(r)
     return done
+
+
+def _saved_config(result: Path, run_dir: Path) -> dict | None:
+    """The flattened config a result was made with: kept in it, else its run's config.yaml."""
+    saved = json.loads(result.read_text()).get("config")
+    if saved is None and (run_dir / "config.yaml").exists():
+        saved = flatten(load_run_config(run_dir).to_dict())
+    return saved
 
 
 def _split_aggregate(results: list[dict], key: str) -> dict:
