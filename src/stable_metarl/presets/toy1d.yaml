@@ -8,7 +8,7 @@
 # from a sharp posterior, learns to ignore z near x = 0, and strands small goals there).
 # sac.gamma 0.9: the dense reward -|x - g| makes the greedy step optimal, so a long horizon only adds
 # variance; with 0.99 seed 2's critic loss grew from 1.5 to 19 over epochs 20-60 and its test score
-# fell from 0.86 to 0.43 after the peak (benchmarks/results/toy1d_gamma09 against toy1d_confidence).
+# fell from 0.86 to 0.43 after the peak (benchmarks/results/toy1d against toy1d_confidence).
 env:
   name: toy1d
   group: declared
