@@ -12,6 +12,7 @@ from stable_metarl.algorithms.stable import Experiment, train
 from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
+from stable_metarl.eval.metrics import stability
 from stable_metarl.eval.readaptation import segment_readaptation
 from stable_metarl.eval.results_markdown import results_markdown
 from stable_metarl.eval.suite import (
@@ -21,6 +22,7 @@ from stable_metarl.eval.suite import (
     job_config,
     ood_comparison,
     run_suite,
+    split_aggregate,
     write_env_report,
 )
 from stable_metarl.nn.equivariance import equivariance_error
@@ -118,6 +120,18 @@ def test_bad_suite_names_fail_before_training(tmp_path):
     with pytest.raises(ValueError, match="method='nope'"):
         run_suite(["toy1d"], ["stable", "nope"], [0], results_dir=tmp_path, runs_dir=tmp_path, overrides=TINY)
     assert not any(tmp_path.iterdir())
+
+
+def test_stability_leaves_out_seeds_that_never_solved_the_split():
+    def seed(curve):
+        s = stability(curve)
+        return {"curve": curve, "final": curve[-1], "stability": s["stability"], "task_scores": [curve[-1]] * 3}
+
+    solved, unsolved = seed([0.2, 0.9, 0.8, 0.9, 0.9]), seed([0.01, -1.0, -1.1, -1.0, -1.2])
+    assert unsolved["stability"] < -50  # the raw ratio over a peak of 0.01: meaningless
+    agg = split_aggregate([{"ood": solved}, {"ood": unsolved}], "ood")
+    assert agg["stability_median"] == agg["stability_min"] == solved["stability"]
+    assert "stability_median" not in split_aggregate([{"ood": unsolved}], "ood")
 
 
 def test_ood_comparison_needs_non_overlapping_intervals():

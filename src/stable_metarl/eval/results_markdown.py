@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from stable_metarl.eval.suite import MIN_PEAK_FOR_STABILITY
+
 
 def _fmt(agg: dict, key: str = "iqm") -> str:
     if key not in agg:
@@ -23,7 +25,9 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         "Scores are normalised (0 = standing still, 1 = the oracle that knows the task) for the toy",
         "environments; cheetah-vel has no closed-form oracle and reports returns only. IQM and 95 %",
         "stratified-bootstrap CIs are over seeds and evaluation tasks of the final policy; stability",
-        "is the mean of the last 20 % of evaluations over the peak, median over seeds (min).",
+        "is the mean of the last 20 % of evaluations over the peak, median over seeds (min), over the",
+        f"seeds whose peak reached {MIN_PEAK_FOR_STABILITY} (— if none: over a split never solved the",
+        "ratio means nothing).",
         "",
         f"Total wall clock of every run below: {suite['total_wall_clock_s'] / 3600:.2f} h on this machine.",
         "",

@@ -88,9 +88,7 @@ def check_stale(what: str, have: dict, cfg) -> None:
     """Refuse to reuse a result or run made with another config (after a preset changed, say)."""
     differ = config_differences(have, flatten(cfg.to_dict()))
     if differ:
-        raise ValueError(
-            f"{what} was made with another config (it, job): {differ}; move it away to rerun the job"
-        )
+        raise ValueError(f"{what} was made with another config (it, job): {differ}; move it away to rerun the job")
 
 
 def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Path, overrides: dict) -> dict:
@@ -227,7 +225,12 @@ def _saved_config(result: Path, run_dir: Path) -> dict | None:
     return saved
 
 
-def _split_aggregate(results: list[dict], key: str) -> dict:
+#: stability divides by the peak: over a peak near 0 (a split the method never solved, e.g. an early
+#: score of 0.01) the ratio means nothing, so such seeds are left out of the stability columns
+MIN_PEAK_FOR_STABILITY = 0.1
+
+
+def split_aggregate(results: list[dict], key: str) -> dict:
     rows = [r[key] for r in results if key in r]
     if not rows:
         return {}
@@ -237,7 +240,11 @@ def _split_aggregate(results: list[dict], key: str) -> dict:
     if np.isfinite(matrix).all():
         lo, hi = stratified_bootstrap_ci(matrix)
         agg.update(iqm=iqm(matrix), ci_low=lo, ci_high=hi)
-    stab = [r["stability"] for r in rows if r["stability"] is not None and np.isfinite(r["stability"])]
+    stab = [
+        r["stability"]
+        for r in rows
+        if r["stability"] is not None and np.isfinite(r["stability"]) and max(r["curve"]) >= MIN_PEAK_FOR_STABILITY
+    ]
     if stab:
         agg.update(stability_median=float(np.median(stab)), stability_min=float(np.min(stab)))
     return agg
@@ -264,8 +271,8 @@ def aggregate(results_dir: Path) -> dict:
                     "label": m.label + (" — own protocol (exploration episodes)" if name.endswith("_protocol") else ""),
                     "equivariant": m.equivariant,
                     "seeds": sorted(r["seed"] for r in results),
-                    "test": _split_aggregate(results, t_key),
-                    "ood": _split_aggregate(results, o_key),
+                    "test": split_aggregate(results, t_key),
+                    "ood": split_aggregate(results, o_key),
                     "wall_clock_s_total": wall,
                     "wall_clock_s_mean": wall / len(results),
                     "env_steps": int(np.median([r["env_steps"] for r in results])),
