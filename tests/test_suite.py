@@ -110,6 +110,14 @@ def test_a_result_or_run_made_with_another_config_is_refused(tmp_path):
     assert log == ["skip toy1d/stable/seed0: result on disk"]
     with pytest.raises(ValueError, match="result .*seed0.json was made with another config.*sac.gamma"):
         run_suite(["toy1d"], ["stable"], [0], overrides={**tiny, "sac.gamma": 0.5}, **kw)
+    # a key added to the config after the result was written takes its default: still the same job
+    path = results / "toy1d" / "stable" / "seed0.json"
+    result = json.loads(path.read_text())
+    del result["config"]["sac"]["tau"]
+    path.write_text(json.dumps(result))
+    log.clear()
+    run_suite(["toy1d"], ["stable"], [0], overrides=tiny, **{**kw, "log": log.append})
+    assert log == ["skip toy1d/stable/seed0: result on disk"]
     # a killed run (checkpoint, no result) with another config is not resumed either
     train(job_config("toy1d", "stable", 1, tiny), runs / "toy1d" / "stable" / "seed1", progress=False)
     with pytest.raises(ValueError, match="run .*seed1 was made with another config.*sac.hidden"):
@@ -123,12 +131,15 @@ def test_bad_suite_names_fail_before_training(tmp_path):
 
 
 def test_stability_leaves_out_seeds_that_never_solved_the_split():
-    def seed(curve):
-        s = stability(curve)
-        return {"curve": curve, "final": curve[-1], "stability": s["stability"], "task_scores": [curve[-1]] * 3}
+    solved_curve, unsolved_curve = [0.2, 0.9, 0.8, 0.9, 0.9], [0.01, -1.0, -1.1, -1.0, -1.2]
+    assert np.isnan(stability(unsolved_curve)["stability"])  # a ratio over a peak of 0.01 means nothing
+    assert np.isnan(stability([0.09, 0.05])["stability"]) and stability([0.1, 0.05])["stability"] == 0.5
 
-    solved, unsolved = seed([0.2, 0.9, 0.8, 0.9, 0.9]), seed([0.01, -1.0, -1.1, -1.0, -1.2])
-    assert unsolved["stability"] < -50  # the raw ratio over a peak of 0.01: meaningless
+    def seed(curve, stored):  # ``stored``: what a result written before the rule keeps
+        return {"curve": curve, "final": curve[-1], "stability": stored, "task_scores": [curve[-1]] * 3}
+
+    solved = seed(solved_curve, stability(solved_curve)["stability"])
+    unsolved = seed(unsolved_curve, -111.0)
     agg = split_aggregate([{"ood": solved}, {"ood": unsolved}], "ood")
     assert agg["stability_median"] == agg["stability_min"] == solved["stability"]
     assert "stability_median" not in split_aggregate([{"ood": unsolved}], "ood")

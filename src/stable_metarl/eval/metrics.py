@@ -11,8 +11,14 @@ def normalized_score(ret: float, oracle: float, still: float) -> float:
     return float((ret - still) / denom) if abs(denom) > 1e-12 else 0.0
 
 
+#: the stability ratio divides by the peak: over a peak near 0 (a split never solved, e.g. one early
+#: score of 0.01 before a fall to -1) it means nothing, so it is NaN below this peak
+MIN_PEAK_FOR_STABILITY = 0.1
+
+
 def stability(scores) -> dict[str, float]:
-    """Mean of the last 20 % of evaluations / peak, and the largest drop after the peak."""
+    """Mean of the last 20 % of evaluations / peak (NaN if the peak is below
+    MIN_PEAK_FOR_STABILITY), and the largest drop after the peak."""
     s = np.asarray(scores, dtype=np.float64)
     if s.size == 0:
         return {"stability": float("nan"), "max_drop_after_peak": float("nan"), "peak": float("nan")}
@@ -20,7 +26,7 @@ def stability(scores) -> dict[str, float]:
     last = s[-max(1, int(np.ceil(0.2 * s.size))) :]
     after = s[peak_i:]
     drop = float(np.max(np.maximum.accumulate(after) - after)) if after.size else 0.0
-    ratio = float(last.mean() / s[peak_i]) if s[peak_i] > 0 else float("nan")
+    ratio = float(last.mean() / s[peak_i]) if s[peak_i] >= MIN_PEAK_FOR_STABILITY else float("nan")
     return {
         "stability": ratio,
         "max_drop_after_peak": drop,

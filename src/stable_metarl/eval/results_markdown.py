@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stable_metarl.eval.suite import MIN_PEAK_FOR_STABILITY
+from stable_metarl.eval.metrics import MIN_PEAK_FOR_STABILITY
 
 
 def _fmt(agg: dict, key: str = "iqm") -> str:

@@ -16,9 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from stable_metarl.config import apply_overrides, flatten, load_preset, load_run_config
+from stable_metarl.config import (
+    ExperimentConfig,
+    apply_overrides,
+    config_from_dict,
+    flatten,
+    load_preset,
+    load_run_config,
+)
 from stable_metarl.eval.channels import channel_probabilities
-from stable_metarl.eval.metrics import iqm, stratified_bootstrap_ci
+from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci
 from stable_metarl.eval.readaptation import segment_readaptation, summarize_readaptation
 from stable_metarl.utils.io import atomic_write_text
 
@@ -79,14 +86,15 @@ def result_path(results_dir: Path, env: str, method: str, seed: int) -> Path:
 _NOT_RESULT_KEYS = {"train.threads", "train.checkpoint_interval"}
 
 
-def config_differences(have: dict, want: dict) -> dict:
-    """{key: (have, want)} for every flattened config key whose values differ."""
-    return {k: (have.get(k), v) for k, v in want.items() if k not in _NOT_RESULT_KEYS and have.get(k) != v}
+def config_differences(have: ExperimentConfig, want: ExperimentConfig) -> dict:
+    """{dotted key: (have, want)} for every config value that differs."""
+    h, w = flatten(have.to_dict()), flatten(want.to_dict())
+    return {k: (h.get(k), v) for k, v in w.items() if k not in _NOT_RESULT_KEYS and h.get(k) != v}
 
 
-def check_stale(what: str, have: dict, cfg) -> None:
+def check_stale(what: str, have: ExperimentConfig, cfg: ExperimentConfig) -> None:
     """Refuse to reuse a result or run made with another config (after a preset changed, say)."""
-    differ = config_differences(have, flatten(cfg.to_dict()))
+    differ = config_differences(have, cfg)
     if differ:
         raise ValueError(f"{what} was made with another config (it, job): {differ}; move it away to rerun the job")
 
@@ -99,7 +107,7 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
     run_dir = Path(runs_dir) / env / method / f"seed{seed}"
     ckpt = run_dir / "checkpoints" / "last.pt"
     if ckpt.exists() and (run_dir / "config.yaml").exists():
-        check_stale(f"run {run_dir}", flatten(load_run_config(run_dir).to_dict()), cfg)
+        check_stale(f"run {run_dir}", load_run_config(run_dir), cfg)
         res = train(None, run_dir, resume=True, progress=False)
     else:
         if run_dir.exists():  # a run that died before its first checkpoint
@@ -117,7 +125,7 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
         "env_steps": s.get("env_steps", 0),
         "eval_epochs": s["eval_epochs"],
         "run_dir": str(run_dir),
-        "config": flatten(cfg.to_dict()),  # what a later suite run checks before reusing this result
+        "config": cfg.to_dict(),  # what a later suite run checks before reusing this result
     }
     for split in ("test", "ood"):
         out[split] = {
@@ -167,8 +175,7 @@ def adopt_run(env: str, method: str, seed: int, source: Path, *, runs_dir: Path,
     source = Path(source)
     if not (source / "summary.json").exists():
         raise ValueError(f"adopt {source}: not a finished run (no summary.json)")
-    want = flatten(job_config(env, method, seed, overrides).to_dict())
-    differ = config_differences(flatten(load_run_config(source).to_dict()), want)
+    differ = config_differences(load_run_config(source), job_config(env, method, seed, overrides))
     if differ:
         raise ValueError(f"adopt {source} as {env}/{method}/seed{seed}: config differs (run, job): {differ}")
     dest = Path(runs_dir) / env / method / f"seed{seed}"
@@ -217,17 +224,13 @@ def run_suite(
     return done
 
 
-def _saved_config(result: Path, run_dir: Path) -> dict | None:
-    """The flattened config a result was made with: kept in it, else its run's config.yaml."""
+def _saved_config(result: Path, run_dir: Path) -> ExperimentConfig | None:
+    """The config a result was made with: kept in it, else its run's config.yaml. Read like a
+    run's config.yaml, so keys added (or defaults changed) since then get the values it had."""
     saved = json.loads(result.read_text()).get("config")
-    if saved is None and (run_dir / "config.yaml").exists():
-        saved = flatten(load_run_config(run_dir).to_dict())
-    return saved
-
-
-#: stability divides by the peak: over a peak near 0 (a split the method never solved, e.g. an early
-#: score of 0.01) the ratio means nothing, so such seeds are left out of the stability columns
-MIN_PEAK_FOR_STABILITY = 0.1
+    if saved is not None:
+        return config_from_dict(saved)
+    return load_run_config(run_dir) if (run_dir / "config.yaml").exists() else None
 
 
 def split_aggregate(results: list[dict], key: str) -> dict:
@@ -240,11 +243,8 @@ def split_aggregate(results: list[dict], key: str) -> dict:
     if np.isfinite(matrix).all():
         lo, hi = stratified_bootstrap_ci(matrix)
         agg.update(iqm=iqm(matrix), ci_low=lo, ci_high=hi)
-    stab = [
-        r["stability"]
-        for r in rows
-        if r["stability"] is not None and np.isfinite(r["stability"]) and max(r["curve"]) >= MIN_PEAK_FOR_STABILITY
-    ]
+    # from the curve, not the stored value: results written before a change of the rule agree
+    stab = [x for x in (stability(r["curve"])["stability"] for r in rows) if np.isfinite(x)]
     if stab:
         agg.update(stability_median=float(np.median(stab)), stability_min=float(np.min(stab)))
     return agg
