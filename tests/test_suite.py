@@ -149,6 +149,9 @@ def test_ood_comparison_needs_non_overlapping_intervals():
     row = lambda eq, lo, hi: {"equivariant": eq, "ood": {"ci_low": lo, "ci_high": hi, "iqm": (lo + hi) / 2}}  # noqa: E731
     rows = {"stable": row(True, 0.6, 0.9), "tigr": row(False, -1.0, 0.5), "pearl": row(False, 0.2, 0.65)}
     assert ood_comparison(rows) == {"decided": True, "beaten": ["tigr"], "not_beaten": ["pearl"]}
+    # STABLE alone (or with the oracle, which is equivariant): nothing was compared, so no verdict
+    alone = ood_comparison({"stable": rows["stable"], "oracle": row(True, 0.9, 1.0)})
+    assert alone["decided"] is False and "baseline" in alone["reason"]
 
 
 def test_readaptation_scores_and_extra_steps_on_a_known_trajectory():

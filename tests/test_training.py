@@ -207,18 +207,24 @@ def test_spread_starts_apply_to_training_episodes_only():
         Experiment(tiny_cfg(**{"train.start_range": -1.0}))
 
 
-def test_report_writes_figures_and_summary(tmp_path):
+@pytest.mark.parametrize("env_name, latent", [("toy1d", 1), ("toy2d-c4", 2)])
+def test_report_writes_figures_and_summary(tmp_path, monkeypatch, env_name, latent):
+    from stable_metarl.viz import plots
     from stable_metarl.viz.report import write_report
 
     run = tmp_path / "run"
-    train(tiny_cfg(**{"train.epochs": 2}), run, progress=False)
+    train(tiny_cfg(**{"train.epochs": 2, "env.name": env_name, "encoder.latent_dim": latent}), run, progress=False)
+    planar = []
+    real = plots._paths_in_plane
+    monkeypatch.setattr(plots, "_paths_in_plane", lambda *a: planar.append(a[0]) or real(*a))  # which plot ran
     out = write_report([run], tmp_path / "report")
+    assert bool(planar) == (env_name == "toy2d-c4")  # a planar env gets its paths in the plane
     md = (out / "report.md").read_text()
     for name in ("score_vs_epoch", "score_vs_env_steps", "positions_vs_goals", "encoding"):
         png = out / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
         assert f"({name}.png)" in md
-    assert "| run | env | method |" in md and "| run | toy1d | STABLE | 0 |" in md
+    assert "| run | env | method |" in md and f"| run | {env_name} | STABLE | 0 |" in md
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

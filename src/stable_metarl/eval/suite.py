@@ -296,6 +296,8 @@ def ood_comparison(rows: dict) -> dict:
         if row["equivariant"] or "ci_high" not in row["ood"]:
             continue
         (beaten if stable["ci_low"] > row["ood"]["ci_high"] else not_beaten).append(name)
+    if not beaten and not not_beaten:
+        return {"decided": False, "reason": "no non-equivariant baseline has an OOD result yet"}
     return {"decided": True, "beaten": beaten, "not_beaten": not_beaten}
 
 

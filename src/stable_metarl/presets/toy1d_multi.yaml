@@ -11,6 +11,8 @@ encoder:
   objective: em
   decode: trajectory
   reward_change_scale: 5.0
+sac:
+  gamma: 0.9  # the dense rewards make the greedy step optimal (the toy1d preset)
 train:
   epochs: 60
   tasks_per_epoch: 20

@@ -10,6 +10,8 @@ encoder:
   objective: em
   decode: window
   reward_change_scale: 5.0
+sac:
+  gamma: 0.9  # the dense rewards make the greedy step optimal (the toy1d preset)
 train:
   epochs: 40
   tasks_per_epoch: 10

@@ -1,6 +1,11 @@
 # Toy2D with the C4 symmetry: goals in the disc of radius 10, trained in one quadrant, tested
 # in the other three (OOD). The Toy1D recipe (EM objective, whole-episode decoding, reward
 # change input, held-action warm-up) with a 2-D latent; 4 clusters = one orbit of C4.
+# encoder.hidden 128: with 64 units (16 copies of C4's regular representation) the equivariant
+# ELBO did not fit the held-action warm-up data (`python benchmarks/elbo_fit.py toy2d_c4
+# encoder.hidden=64`: reconstruction ~20 after 800 steps, against 4.5 for the trivial group), and
+# the agent's scores stayed at ~0 for 16 epochs, where the trivial group's reached 0.44.
+# sac.gamma 0.9 as for Toy1D: the dense reward -|x - g| makes the greedy step optimal.
 env:
   name: toy2d-c4
   group: declared
@@ -11,6 +16,9 @@ encoder:
   objective: em
   decode: trajectory
   reward_change_scale: 5.0
+  hidden: 128
+sac:
+  gamma: 0.9
 train:
   epochs: 60
   tasks_per_epoch: 20

@@ -43,7 +43,13 @@ def learning_curves(runs: dict[str, list[list[dict]]], path: Path, x_key: str = 
 
 
 def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int = 8) -> Path:
-    """Agent position over an episode (solid) against its goal (dashed), per split."""
+    """Agent position over an episode (solid) against its goal (dashed), per split.
+
+    A planar env (Toy2D) gets its paths in the plane instead, each ending at a cross and its goal a
+    star of the same colour, so a mirrored or rotated goal reached zero-shot is visible at a glance.
+    """
+    if next(iter(rollouts.values())).next_obs.shape[-1] == 2:
+        return _paths_in_plane(rollouts, tasks_by_split, path, max_tasks)
     fig, axes = plt.subplots(1, len(rollouts), figsize=(5 * len(rollouts), 3.8), sharey=True)
     axes = np.atleast_1d(axes)
     for ax, (split, ro) in zip(axes, rollouts.items(), strict=True):
@@ -55,6 +61,26 @@ def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tas
         ax.set_title(f"{split}: position (solid) vs goal (dashed)")
         ax.set_xlabel("step")
     axes[0].set_ylabel("x")
+    return _save(fig, path)
+
+
+def _paths_in_plane(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int) -> Path:
+    fig, axes = plt.subplots(1, len(rollouts), figsize=(4.6 * len(rollouts), 4.6), sharex=True, sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, (split, ro) in zip(axes, rollouts.items(), strict=True):
+        tasks = tasks_by_split[split]
+        ends = ro.next_obs.numpy()
+        xy = np.concatenate([np.zeros((ends.shape[0], 1, 2)), ends], axis=1)  # every episode starts at 0
+        for i in range(min(max_tasks, len(tasks))):
+            (line,) = ax.plot(xy[i, :, 0], xy[i, :, 1], lw=1.0)
+            ax.plot(*xy[i, -1], marker="x", color=line.get_color())
+            ax.plot(*np.asarray(tasks[i].target)[:2], marker="*", ms=11, color=line.get_color(), ls="none")
+        ax.axhline(0.0, color="0.8", lw=0.6)
+        ax.axvline(0.0, color="0.8", lw=0.6)
+        ax.set_aspect("equal")
+        ax.set_title(f"{split}: paths from the origin (x = end, * = goal)")
+        ax.set_xlabel("x")
+    axes[0].set_ylabel("y")
     return _save(fig, path)
 
 

@@ -1,0 +1,45 @@
+"""Does the inference model fit the warm-up data? ELBO steps alone, no policy learning.
+
+Collects a preset's warm-up epochs (held random actions, as in training), then runs ELBO steps
+on that fixed buffer and prints the reconstruction and KL terms. Comparing ``env.group=declared``
+with ``env.group=trivial`` separates a capacity or symmetry problem of the equivariant encoder
+from one of the RL loop (how the Toy2D preset's encoder width was chosen, issue 6).
+
+    python benchmarks/elbo_fit.py PRESET [key=value ...] [--steps 1200] [--every 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from stable_metarl.algorithms.stable import Experiment
+from stable_metarl.config import apply_overrides, load_preset, parse_overrides
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("preset")
+    parser.add_argument("overrides", nargs="*", metavar="KEY=VALUE")
+    parser.add_argument("--steps", type=int, default=1200)
+    parser.add_argument("--every", type=int, default=200)
+    args = parser.parse_args(argv)
+    cfg = load_preset(args.preset)
+    # the warm-up epochs only collect; every ELBO step below runs on their fixed buffer
+    fixed = {"train.threads": 1, "train.recon_steps": 0, "train.policy_steps": 0}
+    cfg = apply_overrides(cfg, {**fixed, **parse_overrides(args.overrides)}).validate()
+    exp = Experiment(cfg)
+    for _ in range(cfg.train.initial_epochs):
+        exp.run_epoch()
+    t0 = time.perf_counter()
+    for step in range(1, args.steps + 1):
+        stats = exp.agent.elbo_step(exp.replay)
+        if step % args.every == 0:
+            terms = "  ".join(f"{k.removeprefix('elbo/')} {v:7.3f}" for k, v in stats.items())
+            print(f"{cfg.env.group:>8}  step {step:5d}  {terms}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
