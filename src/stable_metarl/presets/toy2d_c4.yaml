@@ -2,9 +2,9 @@
 # in the other three (OOD). The Toy1D recipe (EM objective, whole-episode decoding, reward
 # change input, held-action warm-up) with a 2-D latent; 4 clusters = one orbit of C4.
 # encoder.hidden 128: with 64 units (16 copies of C4's regular representation) the equivariant
-# ELBO did not fit the held-action warm-up data (`python benchmarks/elbo_fit.py toy2d_c4
-# encoder.hidden=64`: reconstruction ~20 after 800 steps, against 4.5 for the trivial group), and
-# the agent's scores stayed at ~0 for 16 epochs, where the trivial group's reached 0.44.
+# ELBO does not fit the held-action warm-up data, and the agent's scores stayed at ~0 for 16
+# epochs where the trivial group's reached 0.44. `python benchmarks/elbo_fit.py toy2d_c4 [...]`,
+# reconstruction after 1200 steps: C4 with 64 units 20.3, with 128 units 4.7; trivial group 0.40.
 # sac.gamma 0.9 as for Toy1D: the dense reward -|x - g| makes the greedy step optimal.
 env:
   name: toy2d-c4
