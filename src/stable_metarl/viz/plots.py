@@ -84,6 +84,9 @@ def _paths_in_plane(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks:
     return _save(fig, path)
 
 
+_LATENT_STYLES = ("-", "--", ":")
+
+
 def encoding_over_episode(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int = 8) -> Path:
     """Mean of the most likely mixture component (top) and the component probabilities (bottom)."""
     fig, axes = plt.subplots(2, len(rollouts), figsize=(5 * len(rollouts), 6), sharex=True)
@@ -91,13 +94,17 @@ def encoding_over_episode(rollouts: dict, tasks_by_split: dict, path: Path, max_
     for j, (split, ro) in enumerate(rollouts.items()):
         tasks = tasks_by_split[split]
         for i in range(min(max_tasks, len(tasks))):
-            axes[0, j].plot(
-                ro.posterior_means[i, :, 0].numpy(), lw=1.0, label=f"g={float(np.asarray(tasks[i].target)[0]):.1f}"
-            )
+            goal = np.round(np.asarray(tasks[i].target, dtype=float), 1)
+            means = ro.posterior_means[i].numpy()  # (T, latent dim)
+            (line,) = axes[0, j].plot(means[:, 0], lw=1.0, label=f"g={goal.tolist()}")
+            for d in range(1, min(means.shape[1], len(_LATENT_STYLES))):  # a 2-D latent: z_1 dashed
+                axes[0, j].plot(means[:, d], lw=1.0, ls=_LATENT_STYLES[d], color=line.get_color())
         probs = ro.posterior_probs[0].numpy()
         for k in range(probs.shape[1]):
             axes[1, j].plot(probs[:, k], lw=1.0, label=f"component {k}")
-        axes[0, j].set_title(f"{split}: mean of the most likely component")
+        axes[0, j].set_title(
+            f"{split}: mean of the most likely component" + (" (z_0 solid, z_1 dashed)" if means.shape[1] > 1 else "")
+        )
         axes[1, j].set_title(f"{split}: component probabilities (first task)")
         axes[1, j].set_xlabel("step")
     axes[0, 0].legend(fontsize=7, ncol=2)
