@@ -45,10 +45,12 @@ def learning_curves(runs: dict[str, list[list[dict]]], path: Path, x_key: str = 
 def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int = 8) -> Path:
     """Agent position over an episode (solid) against its goal (dashed), per split.
 
-    A planar env (Toy2D) gets its paths in the plane instead, each ending at a cross and its goal a
-    star of the same colour, so a mirrored or rotated goal reached zero-shot is visible at a glance.
+    A planar env (2-D positions and goals: Toy2D) gets its paths in the plane instead, each
+    ending at a cross and its goal a star of the same colour, so a mirrored or rotated goal
+    reached zero-shot is visible at a glance.
     """
-    if next(iter(rollouts.values())).next_obs.shape[-1] == 2:
+    split, ro = next(iter(rollouts.items()))
+    if ro.next_obs.shape[-1] == 2 and np.asarray(tasks_by_split[split][0].target).shape == (2,):
         return _paths_in_plane(rollouts, tasks_by_split, path, max_tasks)
     fig, axes = plt.subplots(1, len(rollouts), figsize=(5 * len(rollouts), 3.8), sharey=True)
     axes = np.atleast_1d(axes)
@@ -103,7 +105,8 @@ def encoding_over_episode(rollouts: dict, tasks_by_split: dict, path: Path, max_
         for k in range(probs.shape[1]):
             axes[1, j].plot(probs[:, k], lw=1.0, label=f"component {k}")
         axes[0, j].set_title(
-            f"{split}: mean of the most likely component" + (" (z_0 solid, z_1 dashed)" if means.shape[1] > 1 else "")
+            f"{split}: mean of the most likely component"
+            + (" (z_0 solid, z_1 dashed)" if ro.posterior_means.shape[-1] > 1 else "")
         )
         axes[1, j].set_title(f"{split}: component probabilities (first task)")
         axes[1, j].set_xlabel("step")
