@@ -207,13 +207,15 @@ def test_spread_starts_apply_to_training_episodes_only():
         Experiment(tiny_cfg(**{"train.start_range": -1.0}))
 
 
-@pytest.mark.parametrize("env_name, latent", [("toy1d", 1), ("toy2d-c4", 2)])
+@pytest.mark.parametrize("env_name, latent", [("toy1d", 1), ("toy2d-c4", 2), ("toy1d-nonstationary", 1)])
 def test_report_writes_figures_and_summary(tmp_path, monkeypatch, env_name, latent):
     from stable_metarl.viz import plots
     from stable_metarl.viz.report import write_report
 
     run = tmp_path / "run"
-    train(tiny_cfg(**{"train.epochs": 2, "env.name": env_name, "encoder.latent_dim": latent}), run, progress=False)
+    extra = {"encoder.decode": "window"} if env_name == "toy1d-nonstationary" else {}  # goals change mid-episode
+    cfg = tiny_cfg(**{"train.epochs": 2, "env.name": env_name, "encoder.latent_dim": latent, **extra})
+    train(cfg, run, progress=False)
     planar = []
     real = plots._paths_in_plane
     monkeypatch.setattr(plots, "_paths_in_plane", lambda *a: planar.append(a[0]) or real(*a))  # which plot ran

@@ -50,7 +50,7 @@ def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tas
     reached zero-shot is visible at a glance.
     """
     split, ro = next(iter(rollouts.items()))
-    if ro.next_obs.shape[-1] == 2 and np.asarray(tasks_by_split[split][0].target).shape == (2,):
+    if ro.next_obs.shape[-1] == 2 and _goals_over_time(tasks_by_split[split][0], ro, 0).shape[-1] == 2:
         return _paths_in_plane(rollouts, tasks_by_split, path, max_tasks)
     fig, axes = plt.subplots(1, len(rollouts), figsize=(5 * len(rollouts), 3.8), sharey=True)
     axes = np.atleast_1d(axes)
@@ -59,11 +59,21 @@ def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tas
         x = ro.next_obs[:, :, 0].numpy()
         for i in range(min(max_tasks, len(tasks))):
             (line,) = ax.plot(np.arange(1, x.shape[1] + 1), x[i], lw=1.2)
-            ax.axhline(float(np.asarray(tasks[i].target)[0]), color=line.get_color(), ls="--", lw=0.8)
+            goal = _goals_over_time(tasks[i], ro, i)[:, 0]  # a step line when the task changes mid-episode
+            ax.plot(np.arange(1, goal.size + 1), goal, color=line.get_color(), ls="--", lw=0.8)
         ax.set_title(f"{split}: position (solid) vs goal (dashed)")
         ax.set_xlabel("step")
     axes[0].set_ylabel("x")
     return _save(fig, path)
+
+
+def _goals_over_time(task, ro, i: int) -> np.ndarray:
+    """(H, goal dim): the goal at every step; a non-stationary TaskSchedule follows ro.task_index."""
+    horizon = ro.next_obs.shape[1]
+    if hasattr(task, "tasks"):  # TaskSchedule
+        index = np.asarray(ro.task_index[i])
+        return np.stack([np.atleast_1d(np.asarray(task.tasks[int(k)].target, dtype=float)) for k in index])
+    return np.tile(np.atleast_1d(np.asarray(task.target, dtype=float)), (horizon, 1))
 
 
 def _paths_in_plane(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int) -> Path:
@@ -76,7 +86,7 @@ def _paths_in_plane(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks:
         for i in range(min(max_tasks, len(tasks))):
             (line,) = ax.plot(xy[i, :, 0], xy[i, :, 1], lw=1.0)
             ax.plot(*xy[i, -1], marker="x", color=line.get_color())
-            ax.plot(*np.asarray(tasks[i].target)[:2], marker="*", ms=11, color=line.get_color(), ls="none")
+            ax.plot(*_goals_over_time(tasks[i], ro, i)[-1, :2], marker="*", ms=11, color=line.get_color(), ls="none")
         ax.axhline(0.0, color="0.8", lw=0.6)
         ax.axvline(0.0, color="0.8", lw=0.6)
         ax.set_aspect("equal")
@@ -96,7 +106,7 @@ def encoding_over_episode(rollouts: dict, tasks_by_split: dict, path: Path, max_
     for j, (split, ro) in enumerate(rollouts.items()):
         tasks = tasks_by_split[split]
         for i in range(min(max_tasks, len(tasks))):
-            goal = np.round(np.asarray(tasks[i].target, dtype=float), 1)
+            goal = np.round(_goals_over_time(tasks[i], ro, i)[-1], 1)  # the final goal of a schedule
             means = ro.posterior_means[i].numpy()  # (T, latent dim)
             (line,) = axes[0, j].plot(means[:, 0], lw=1.0, label=f"g={goal.tolist()}")
             for d in range(1, min(means.shape[1], len(_LATENT_STYLES))):  # a 2-D latent: z_1 dashed
