@@ -117,6 +117,29 @@ def test_sweep_writes_best_preset_that_train_accepts(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
 
 
+def test_first_trial_is_the_base_config_when_it_lies_in_the_space(tmp_path):
+    from stable_metarl.config import apply_overrides, parse_overrides
+    from stable_metarl.sweep.space import base_values
+
+    base_in_space = ("sac.hidden=32", "encoder.lr=5e-4")
+    sweep_dir = tmp_path / "sweep"
+    assert main(sweep_cmd(write_space(tmp_path, SPACE), sweep_dir, 2, overrides=base_in_space)) == 0
+    rows = trials_of(sweep_dir)
+    assert rows[0]["baseline"] and rows[0]["params"] == {
+        "sac.hidden": 32, "encoder.lr": 5e-4, "train.eval_interval": 1,
+    }  # fmt: skip
+    assert not rows[1]["baseline"]
+    summary = json.loads((sweep_dir / "sweep.json").read_text())
+    assert summary["baseline"] == {"number": 0, "objective": rows[0]["objective"]}
+    assert "(base config)" in (sweep_dir / "trials.md").read_text()
+    # --no-baseline, or a base value outside the space (sac.hidden 128 against choices 16, 32): no base trial
+    off = tmp_path / "off"
+    assert main(sweep_cmd(write_space(tmp_path, SPACE), off, 1, "--no-baseline", overrides=base_in_space)) == 0
+    assert not trials_of(off)[0]["baseline"]
+    base = apply_overrides(load_preset("toy1d"), parse_overrides(TINY)).validate()
+    assert base_values(load_space(write_space(tmp_path, SPACE), base), base) is None
+
+
 def test_diverging_trial_is_failed_not_fatal(tmp_path, monkeypatch):
     from stable_metarl.algorithms import stable
     from stable_metarl.sweep.study import SweepSpec, run_sweep

@@ -74,6 +74,7 @@ def _sweep(args) -> int:
         study_name=args.study_name or sweep_dir.name,
         split=args.objective,
         pruner=args.pruner,
+        baseline=not args.no_baseline,
     )
     if args.backend == "ray":
         from stable_metarl.sweep.ray_backend import run_ray_sweep
@@ -133,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--study-name")
     p.add_argument("--objective", default="ood", choices=["ood", "test", "both"])
     p.add_argument("--pruner", default="median", choices=["median", "none"])
+    p.add_argument("--no-baseline", action="store_true", help="do not run the preset's own values as the first trial")
     p.add_argument("overrides", nargs="*", help="key=value overrides of the preset (e.g. train.epochs=20)")
     p.set_defaults(fn=_sweep)
     p = sub.add_parser("demo", help="a short Toy1D training run")

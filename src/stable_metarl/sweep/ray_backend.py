@@ -14,6 +14,7 @@ import copy
 import json
 from pathlib import Path
 
+from stable_metarl.sweep.space import base_values
 from stable_metarl.sweep.study import SweepSpec, make_sampler
 from stable_metarl.sweep.trial import run_trial
 from stable_metarl.utils.io import atomic_write_text
@@ -50,7 +51,14 @@ def run_ray_sweep(spec: SweepSpec, *, address: str | None = None, cpus: int | No
         tune.report({"score": result.objective, "epoch": epochs, "objective": result.objective, "peak": result.peak})
 
     sampler = make_sampler(spec, 0)  # the same samplers as the local backend
-    search = OptunaSearch(space={p.key: p.distribution() for p in params}, metric="score", mode="max", sampler=sampler)
+    first = base_values(params, spec.base) if spec.baseline and spec.sampler != "grid" else None
+    search = OptunaSearch(
+        space={p.key: p.distribution() for p in params},
+        metric="score",
+        mode="max",
+        sampler=sampler,
+        points_to_evaluate=[first] if first else None,
+    )
     scheduler = ASHAScheduler(
         time_attr="epoch",
         metric="score",

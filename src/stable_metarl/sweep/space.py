@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides
+from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides, flatten
 
 KINDS = ("categorical", "int", "float", "logfloat")
 SPACE_DIR = Path(__file__).parent / "spaces"
@@ -70,6 +70,13 @@ class Param:
         if self.kind == "logfloat":
             return [float(v) for v in np.geomspace(self.low, self.high, 3)]
         return [float(v) for v in np.linspace(self.low, self.high, 3)]
+
+    def contains(self, value: Any) -> bool:
+        if self.kind == "categorical":
+            return value in self.choices
+        if self.kind == "int" and (value - self.low) % self.step:
+            return False
+        return self.low <= value <= self.high
 
 
 def _number(key: str, field: str, value: Any, integer: bool) -> float:
@@ -148,6 +155,13 @@ def load_space(path: str | Path, base: ExperimentConfig | None = None) -> list[P
     params = [parse_param(str(k), v) for k, v in data.items()]
     check_against_config(params, base if base is not None else ExperimentConfig())
     return params
+
+
+def base_values(params: list[Param], base: ExperimentConfig) -> dict[str, Any] | None:
+    """The base config's own value of every parameter, or None if one lies outside the space."""
+    flat = flatten(base.to_dict())
+    values = {p.key: flat[p.key] for p in params}
+    return values if all(p.contains(values[p.key]) for p in params) else None
 
 
 def suggest(trial, params: list[Param]) -> dict[str, Any]:

@@ -30,7 +30,7 @@ import yaml
 
 from stable_metarl.algorithms.stable import TrainingDiverged
 from stable_metarl.config import ConfigError, ExperimentConfig
-from stable_metarl.sweep.space import Param, suggest
+from stable_metarl.sweep.space import Param, base_values, suggest
 from stable_metarl.sweep.trial import OBJECTIVE_SPLITS, run_trial
 from stable_metarl.utils.io import atomic_write_text
 
@@ -52,6 +52,9 @@ class SweepSpec:
     split: str = "ood"
     pruner: str = "median"
     sampler_seed: int = 0
+    #: run the base config's own values as the first trial, so the sweep's best is measured
+    #: against the config it is meant to improve (random/TPE; a grid lists its points itself)
+    baseline: bool = True
 
     def check(self) -> None:
         if self.sampler not in SAMPLERS:
@@ -163,11 +166,23 @@ def recover_interrupted(study) -> list[int]:
         if t.user_attrs.get("host") != host or _process_alive(int(t.user_attrs.get("pid", -1))):
             continue
         study.tell(t.number, state=TrialState.FAIL)
-        study.enqueue_trial(
-            t.params, user_attrs={"retry_of": _root_number(t), "retried_from": t.number}, skip_if_exists=False
-        )
+        attrs = {"retry_of": _root_number(t), "retried_from": t.number}
+        if t.user_attrs.get("baseline"):
+            attrs["baseline"] = True
+        study.enqueue_trial(t.params, user_attrs=attrs, skip_if_exists=False)
         retried.append(t.number)
     return retried
+
+
+def enqueue_baseline(spec: SweepSpec, study) -> bool:
+    """On a new study, queue the base config's values as trial 0 (if they lie in the space)."""
+    if not spec.baseline or spec.sampler == "grid" or study.get_trials(deepcopy=False):
+        return False
+    values = base_values(spec.params, spec.base)
+    if values is None:
+        return False
+    study.enqueue_trial(values, user_attrs={"baseline": True})
+    return True
 
 
 def _finished(study) -> int:
@@ -241,6 +256,7 @@ def run_sweep(spec: SweepSpec) -> dict:
     spec.check()
     spec.sweep_dir.mkdir(parents=True, exist_ok=True)
     study = open_study(spec)
+    enqueue_baseline(spec, study)
     recover_interrupted(study)
     remaining = spec.trials - _finished(study)
     if spec.sampler == "grid":
@@ -284,6 +300,7 @@ def write_results(spec: SweepSpec, study) -> dict:
                 "params": t.params,
                 "trial_dir": t.user_attrs.get("trial_dir"),
                 "retry_of": t.user_attrs.get("retry_of"),
+                "baseline": bool(t.user_attrs.get("baseline", False)),
                 "interrupted": t.number in interrupted,
                 "diverged": t.user_attrs.get("diverged"),
                 "per_seed": t.user_attrs.get("per_seed"),
@@ -316,6 +333,9 @@ def write_results(spec: SweepSpec, study) -> dict:
         header = f"# Best config of sweep {spec.study_name!r} (trial {best.number}, objective {best.value:.4f}).\n"
         atomic_write_text(spec.sweep_dir / "best_preset.yaml", header + yaml.safe_dump(cfg.to_dict(), sort_keys=False))
         summary["best_preset"] = str(spec.sweep_dir / "best_preset.yaml")
+    base_rows = [r for r in rows if r["baseline"] and r["state"] == "COMPLETE"]
+    if base_rows:
+        summary["baseline"] = {"number": base_rows[0]["number"], "objective": base_rows[0]["objective"]}
     if len(complete) >= 2 and len(spec.params) >= 1:
         try:
             summary["importances"] = {k: float(v) for k, v in optuna.importance.get_param_importances(study).items()}
@@ -342,10 +362,14 @@ def trials_markdown(summary: dict) -> str:
             r["state"]
             + (" (interrupted, retried)" if r["interrupted"] else "")
             + (" (diverged)" if r["diverged"] else "")
+            + (" (base config)" if r.get("baseline") else "")
         )
         lines.append(f"| {r['number']} | {state} | {obj} | {peak} | " + " | ".join(vals) + " |")
     if "best" in summary:
         lines += ["", f"Best: trial {summary['best']['number']}, objective {summary['best']['objective']:.3f}."]
+    if "baseline" in summary:
+        b = summary["baseline"]
+        lines += ["", f"Base config (the preset's own values): trial {b['number']}, objective {b['objective']:.3f}."]
     if "importances" in summary:
         lines += [
             "",
