@@ -140,6 +140,21 @@ def test_first_trial_is_the_base_config_when_it_lies_in_the_space(tmp_path):
     assert base_values(load_space(write_space(tmp_path, SPACE), base), base) is None
 
 
+@pytest.mark.parametrize("sampler", ["random", "tpe"])
+def test_parallel_workers_do_not_draw_the_same_trials(tmp_path, sampler):
+    from stable_metarl.config import apply_overrides, parse_overrides
+    from stable_metarl.sweep.space import suggest
+    from stable_metarl.sweep.study import SweepSpec, open_study
+
+    base = apply_overrides(load_preset("toy1d"), parse_overrides(TINY)).validate()
+    params = load_space(write_space(tmp_path, SPACE), base)
+    spec = SweepSpec(base, params, tmp_path / "sweep", sampler=sampler, baseline=False)
+    # both workers open the study before either has a trial: the situation of `--workers 2`
+    studies = [open_study(spec, worker=k) for k in (0, 1)]
+    drawn = [[suggest(study.ask(), params) for _ in range(3)] for study in studies]
+    assert all(a != b for a, b in zip(*drawn, strict=True))
+
+
 def test_diverging_trial_is_failed_not_fatal(tmp_path, monkeypatch):
     from stable_metarl.algorithms import stable
     from stable_metarl.sweep.study import SweepSpec, run_sweep

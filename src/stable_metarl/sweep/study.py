@@ -22,6 +22,7 @@ import math
 import multiprocessing as mp
 import os
 import socket
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -89,13 +90,16 @@ def make_storage(spec: SweepSpec):
     return optuna.storages.RDBStorage(spec.storage, heartbeat_interval=30, grace_period=120, **{hook: retry})
 
 
-def make_sampler(spec: SweepSpec, n_existing: int):
+def make_sampler(spec: SweepSpec, n_existing: int, worker: int = 0):
     import optuna
 
     if spec.sampler == "grid":
         return optuna.samplers.GridSampler({p.key: p.grid_values() for p in spec.params}, seed=spec.sampler_seed)
-    # offset by the trials already stored so a resumed sweep does not re-propose the same points
-    seed = spec.sampler_seed + n_existing
+    # offset by the trials already stored so a resumed sweep does not re-propose the same points,
+    # and by the worker, or parallel workers opening the study together draw identical trials
+    seed = spec.sampler_seed + n_existing + 7919 * worker
+    if spec.storage is not None and not spec.storage.startswith("journal:"):  # workers on other hosts too
+        seed += zlib.crc32(socket.gethostname().encode()) % 100_003
     if spec.sampler == "random":
         return optuna.samplers.RandomSampler(seed=seed)
     return optuna.samplers.TPESampler(seed=seed, n_startup_trials=max(4, spec.trials // 4))
@@ -112,13 +116,13 @@ def make_pruner(spec: SweepSpec):
     return optuna.pruners.MedianPruner(n_startup_trials=4, n_warmup_steps=warmup)
 
 
-def open_study(spec: SweepSpec, storage=None):
+def open_study(spec: SweepSpec, storage=None, worker: int = 0):
     import optuna
 
     storage = storage if storage is not None else make_storage(spec)
     study = optuna.create_study(study_name=spec.study_name, storage=storage, direction="maximize", load_if_exists=True)
     n = len(study.get_trials(deepcopy=False))
-    study.sampler, study.pruner = make_sampler(spec, n), make_pruner(spec)
+    study.sampler, study.pruner = make_sampler(spec, n, worker), make_pruner(spec)
     study.set_user_attr("params", [p.key for p in spec.params])
     return study
 
@@ -236,7 +240,7 @@ def make_objective(spec: SweepSpec):
     return objective
 
 
-def _worker(spec: SweepSpec, n_trials: int, threads: int) -> None:
+def _worker(spec: SweepSpec, n_trials: int, threads: int, index: int = 0) -> None:
     import optuna
     import torch
 
@@ -244,7 +248,7 @@ def _worker(spec: SweepSpec, n_trials: int, threads: int) -> None:
     torch.set_num_threads(threads)
     spec = copy.deepcopy(spec)
     spec.base.train.threads = threads
-    study = open_study(spec)
+    study = open_study(spec, worker=index)
     study.optimize(make_objective(spec), n_trials=n_trials, catch=(TrainingDiverged,), gc_after_trial=True)
 
 
@@ -270,7 +274,7 @@ def run_sweep(spec: SweepSpec) -> dict:
             _worker(spec, shares[0], threads)
         else:
             ctx = mp.get_context("spawn")
-            procs = [ctx.Process(target=_worker, args=(spec, n, threads)) for n in shares]
+            procs = [ctx.Process(target=_worker, args=(spec, n, threads, k)) for k, n in enumerate(shares)]
             for p in procs:
                 p.start()
             for p in procs:
@@ -301,6 +305,7 @@ def write_results(spec: SweepSpec, study) -> dict:
                 "trial_dir": t.user_attrs.get("trial_dir"),
                 "retry_of": t.user_attrs.get("retry_of"),
                 "baseline": bool(t.user_attrs.get("baseline", False)),
+                "duplicate_of": t.user_attrs.get("duplicate_of"),
                 "interrupted": t.number in interrupted,
                 "diverged": t.user_attrs.get("diverged"),
                 "per_seed": t.user_attrs.get("per_seed"),
@@ -363,6 +368,7 @@ def trials_markdown(summary: dict) -> str:
             + (" (interrupted, retried)" if r["interrupted"] else "")
             + (" (diverged)" if r["diverged"] else "")
             + (" (base config)" if r.get("baseline") else "")
+            + (f" (duplicate of trial {r['duplicate_of']}, not run)" if r.get("duplicate_of") is not None else "")
         )
         lines.append(f"| {r['number']} | {state} | {obj} | {peak} | " + " | ".join(vals) + " |")
     if "best" in summary:
