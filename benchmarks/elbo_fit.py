@@ -3,7 +3,9 @@
 Collects a preset's warm-up epochs (held random actions, as in training), then runs ELBO steps
 on that fixed buffer and prints the reconstruction and KL terms. Comparing ``env.group=declared``
 with ``env.group=trivial`` separates a capacity or symmetry problem of the equivariant encoder
-from one of the RL loop (how the Toy2D preset's encoder width was chosen, issue 6).
+from one of the RL loop (how the Toy2D preset's encoder width was chosen, issue 6). With several
+task channels it also prints q(c) per task family over the buffer's second half-episodes, and
+the separation (1 = each family its own channel, 1/C = none), as the suite does for Toy1D-multi.
 
     python benchmarks/elbo_fit.py PRESET [key=value ...] [--steps 1200] [--every 200]
 """
@@ -14,8 +16,28 @@ import argparse
 import sys
 import time
 
+import numpy as np
+import torch
+
 from stable_metarl.algorithms.stable import Experiment
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
+from stable_metarl.eval.channels import channel_probabilities
+
+
+@torch.no_grad()
+def channel_report(exp: Experiment, every: int = 10) -> str:
+    """q(c) per family at every ``every``-th step of each stored episode (second half, as the suite)."""
+    replay, agent = exp.replay, exp.agent
+    C = agent.spaces.num_channels
+    rows = torch.arange(replay.size)
+    times = torch.arange(every, replay.horizon + 1, every).expand(replay.size, -1)
+    agent.encoder.eval()
+    probs = agent.posterior_at(replay, rows, times).probs.flatten(-2).numpy()  # (N, M, C*K)
+    agent.encoder.train()
+    families = np.array([exp.train_tasks[int(i)].family for i in replay.task_id[: replay.size]])
+    table, sep = channel_probabilities(probs, families, C, from_step=probs.shape[1] // 2)
+    fams = "  ".join(f"family {f}: q(c)=" + "/".join(f"{q:.2f}" for q in qs) for f, qs in table.items())
+    return f"{fams}  separation {sep:.2f}"
 
 
 def main(argv=None) -> int:
@@ -38,6 +60,8 @@ def main(argv=None) -> int:
         if step % args.every == 0:
             terms = "  ".join(f"{k.removeprefix('elbo/')} {v:7.3f}" for k, v in stats.items())
             print(f"{cfg.env.group:>8}  step {step:5d}  {terms}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+            if cfg.encoder.num_channels > 1:
+                print(f"{'':>8}  {channel_report(exp)}", flush=True)
     return 0
 
 

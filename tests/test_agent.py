@@ -185,8 +185,9 @@ def test_gaussian_kl_matches_monte_carlo():
     assert abs(mc - exact) / exact < 0.01
 
 
+@pytest.mark.parametrize("symlog_rewards", [False, True])
 @pytest.mark.parametrize("objective", ["elbo", "marginal", "both", "em"])
-def test_elbo_equals_brute_force_sum(objective):
+def test_elbo_equals_brute_force_sum(objective, symlog_rewards):
     sp = spaces_for("toy1d-C2", channels=2)
     dec = TransitionDecoder(sp, 16).double()
     randomise(dec)
@@ -203,12 +204,14 @@ def test_elbo_equals_brute_force_sum(objective):
     tg = DecodeTargets(
         torch.randn(B, D, 1, dtype=torch.float64),
         torch.randn(B, D, 1, dtype=torch.float64),
-        torch.randn(B, D, dtype=torch.float64),
+        5.0 * torch.randn(B, D, dtype=torch.float64),  # rewards beyond +-1, where symlog is far from identity
         torch.randn(B, D, 1, dtype=torch.float64),
         torch.tensor([[1, 1, 0, 1]] * B, dtype=torch.bool),
     )
     noise = torch.randn(B, C, K, n, dtype=torch.float64)
-    loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.3, beta_kl=0.7, scale=0.5, noise=noise, objective=objective)
+    loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.3, beta_kl=0.7, scale=0.5, noise=noise, objective=objective,
+                        symlog_rewards=symlog_rewards)  # fmt: skip
+    r_target = torch.sign(tg.r) * torch.log(1 + tg.r.abs()) if symlog_rewards else tg.r
     total = 0.0
     for b in range(B):
         per_component = []
@@ -222,7 +225,7 @@ def test_elbo_equals_brute_force_sum(objective):
                     onehot = torch.nn.functional.one_hot(torch.tensor(c), C).double()
                     ps, pr = dec(tg.s[b, d], tg.a[b, d], onehot, z)
                     errs.append(
-                        0.5 * ((0.5 * (ps - tg.s_next[b, d])) ** 2).sum() + 0.5 * (0.5 * (pr - tg.r[b, d])) ** 2
+                        0.5 * ((0.5 * (ps - tg.s_next[b, d])) ** 2).sum() + 0.5 * (0.5 * (pr - r_target[b, d])) ** 2
                     )
                 dec_loss = sum(errs) / len(errs)
                 kl = gaussian_kl(post.means[b, c, k], post.vars[b, c, k], pm[c, k], pv[c, k])

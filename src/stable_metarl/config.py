@@ -63,6 +63,10 @@ class EncoderConfig:
     #: weighted losses, logits trained toward the responsibilities: a confident wrong cluster is
     #: still corrected; what made Toy1D's equivariant encoder learn the goal's side)
     objective: str = "elbo"
+    #: the reward decoder predicts sign(r) log(1 + |r|) (DreamerV3's symlog). On Toy1D-multi the
+    #: goal family's rewards (up to ~25) otherwise dominate the reconstruction, and the mixture
+    #: spends its task channels splitting goals by distance instead of separating the families
+    symlog_rewards: bool = False
     lr: float = 1e-3  #: encoder/decoder learning rate (one of the report's key parameters)
     batch_size: int = 256  #: windows per ELBO step
     alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)

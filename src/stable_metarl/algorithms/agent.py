@@ -149,6 +149,7 @@ class StableAgent(nn.Module):
             beta_kl=enc.beta_kl,
             scale=enc.reward_loss_scale,
             objective=enc.objective,
+            symlog_rewards=enc.symlog_rewards,
         )
         check_finite("elbo/loss", loss)
         self.inference_opt.zero_grad(set_to_none=True)

@@ -22,6 +22,11 @@ def gaussian_kl(mean_q: torch.Tensor, var_q: torch.Tensor, mean_p: torch.Tensor,
     return 0.5 * (torch.log(var_p / var_q) + (var_q + (mean_q - mean_p) ** 2) / var_p - 1.0).sum(-1)
 
 
+def symlog(x: torch.Tensor) -> torch.Tensor:
+    """sign(x) log(1 + |x|) (DreamerV3): compresses large magnitudes, keeps the sign, odd."""
+    return torch.sign(x) * torch.log1p(x.abs())
+
+
 def categorical_kl_to_uniform(probs: torch.Tensor) -> torch.Tensor:
     """KL(q || Uniform) over the flattened trailing (C, K) axes: sum q log q + log(CK)."""
     flat = probs.flatten(-2)
@@ -51,11 +56,13 @@ def elbo_loss(
     scale: float = 1.0,
     noise: torch.Tensor | None = None,
     objective: str = "elbo",
+    symlog_rewards: bool = False,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Returns the mean loss over the batch and diagnostics.
 
     ``scale`` multiplies states and rewards before the squared errors (keeps Toy1D's rewards of
     up to 25 from dominating the KL terms). ``noise`` (B, C, K, n) fixes the reparameterisation.
+    ``symlog_rewards``: the reward decoder's target is sign(r) log(1 + |r|) (``symlog``).
     """
     B, C, K, n = posterior.means.shape
     eps = torch.randn_like(posterior.means) if noise is None else noise
@@ -68,7 +75,8 @@ def elbo_loss(
     c_in = onehot[None, :, None, None, :].expand(B, C, K, D, C)
     z_in = z[:, :, :, None, :].expand(B, C, K, D, n)
     pred_s, pred_r = decoder(s, a, c_in, z_in)
-    err = 0.5 * ((scale * (pred_s - s_next)) ** 2).sum(-1) + 0.5 * (scale * (pred_r - expand(targets.r))) ** 2
+    r_target = symlog(targets.r) if symlog_rewards else targets.r
+    err = 0.5 * ((scale * (pred_s - s_next)) ** 2).sum(-1) + 0.5 * (scale * (pred_r - expand(r_target))) ** 2
     mask = targets.mask[:, None, None, :].to(err.dtype)
     dec = (err * mask).sum(-1) / mask.sum(-1).clamp_min(1.0)  # (B, C, K)
     kl_z = gaussian_kl(posterior.means, posterior.vars, prior_means[None], prior_vars[None])  # (B, C, K)
