@@ -142,11 +142,12 @@ class EquivariantWeight(nn.Module):
             which, value, uniform = self._gather[name]
             d_out, d_in = which.shape
             index = self._flat_index(name, coef, which)
+            # one value (orbit indicators of equal size): scale the coefficients, d_out d_in / r
+            # times fewer entries than the block, the same op count
+            src = coef * uniform if uniform is not None else coef
             # index_select: its backward (index_add_) is ~2.7x faster on CPU than take's (put_)
-            w = coef.reshape(-1).index_select(0, index.reshape(-1)).view(index.shape)
-            if uniform is not None:  # one value (orbit indicators of equal size): a scalar multiply
-                w = w * uniform
-            else:  # a contiguous full-size pattern: a broadcast over (.., 2, .., 2) views is slow
+            w = src.reshape(-1).index_select(0, index.reshape(-1)).view(index.shape)
+            if uniform is None:  # a contiguous full-size pattern: a broadcast over (.., 2, .., 2) views is slow
                 pattern = value[None, :, None, :].expand(m_out, d_out, m_in, d_in).reshape(-1)
                 w = w * self._basis(f"gather_{name}", coef, pattern)  # broadcasts over the ensemble axis
             return w.view(*lead, m_out * d_out, m_in * d_in)
