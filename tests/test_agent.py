@@ -312,6 +312,33 @@ def filled_replay(agent, episodes=4, horizon=20):
     return rb
 
 
+def test_segment_decoding_stays_inside_the_task_that_was_active():
+    agent, _ = small_agent(**{"encoder.decode": "segment", "encoder.window": 8})
+    rb = filled_replay(agent, episodes=3, horizon=30)
+    segment = torch.tensor([[0] * 10 + [1] * 10 + [2] * 10, [0] * 30, [0] * 25 + [1] * 5])
+    rb.segment[:3] = segment
+    torch.manual_seed(1)
+    rows, times = torch.tensor([0, 0, 0, 1, 2] * 40), torch.tensor([3, 15, 29, 7, 27] * 40)
+    tg = agent.decode_targets(rb, rows, times)
+    # recover each decoded step from its observation (the replay's observations are distinct)
+    obs = rb.obs[rows][:, :, 0]  # (N, H)
+    steps = (tg.s[:, :, 0, None] == obs[:, None, :]).float().argmax(-1)  # (N, T)
+    for n in range(len(rows)):
+        chosen = steps[n][tg.mask[n]]
+        assert (segment[rows[n], chosen] == segment[rows[n], times[n]]).all()
+    # past and future of the active segment both get decoded; a whole-episode task uses every step
+    for (row, t), lo, hi in (((0, 15), 10, 19), ((1, 7), 0, 29), ((2, 27), 25, 29)):
+        sel = (rows == row) & (times == t)
+        chosen = steps[sel][tg.mask[sel]]
+        assert chosen.min() == lo and chosen.max() == hi
+    assert tg.mask[rows == 1].all()  # 32 candidates always hold 8 in a one-task episode
+    # an old checkpoint without segments loads as one task per episode
+    state = rb.state_dict()
+    del state["segment"]
+    rb.load_state_dict(state)
+    assert (rb.segment == 0).all()
+
+
 def test_gradients_reach_encoder_only_from_elbo():
     agent, _ = small_agent()
     rb = filled_replay(agent)

@@ -207,6 +207,15 @@ def test_spread_starts_apply_to_training_episodes_only():
         Experiment(tiny_cfg(**{"train.start_range": -1.0}))
 
 
+def test_replay_keeps_which_task_of_a_schedule_was_active():
+    exp = Experiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "segment"}))
+    exp.run_epoch()  # collection, then ELBO steps that decode within segments
+    steps = torch.arange(exp.replay.horizon)
+    assert torch.equal(exp.replay.segment[: exp.replay.size], (steps // 200).expand(exp.replay.size, -1))
+    with pytest.raises(ConfigError, match="use 'segment', 'window' or 'last'"):
+        Experiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "trajectory"}))
+
+
 @pytest.mark.parametrize("env_name, latent", [("toy1d", 1), ("toy2d-c4", 2), ("toy1d-nonstationary", 1)])
 def test_report_writes_figures_and_summary(tmp_path, monkeypatch, env_name, latent):
     from stable_metarl.viz import plots

@@ -49,14 +49,17 @@ class EncoderConfig:
     #: orbit-tied mixture components: z of cluster h_l is J_{h_l} times one invariant mean per orbit,
     #: so the side (rotation) of the task is inferred by the cluster probabilities alone
     tie_orbits: bool = False
-    decoder_hidden: int = 64
+    decoder_hidden: int = 64  #: width of the state and reward decoders
     #: the decoders see states and predict states and rewards in the input-scaled units too
-    scale_decoder: bool = False  #: width of the state and reward decoders
+    scale_decoder: bool = False
     #: which transitions the decoders reconstruct: "last" | "window" | "episode" (random steps of the
     #: episode so far; for stationary tasks it keeps the early, informative steps in the ELBO) |
     #: "trajectory" (random steps of the whole episode, future included, as in VariBAD: the belief
     #: at step t must already predict where the rewards will be, which is what makes an
-    #: equivariant encoder commit to the goal's side early; stationary tasks only)
+    #: equivariant encoder commit to the goal's side early; stationary tasks only) |
+    #: "segment" (the same, within the stretch of the episode where step t's task was active: the
+    #: non-stationary form of "trajectory"; training uses when the schedule switched, never which
+    #: task it switched to, and the agent never sees it)
     decode: str = "episode"
     #: how the mixture is fitted: "elbo" (sum_k q(k) loss_k), "marginal" (-log sum_k q(k)
     #: exp(-loss_k) over the decoded transitions), "both" (their sum) or "em" (responsibility-
@@ -168,7 +171,7 @@ class ExperimentConfig:
     def validate(self) -> ExperimentConfig:
         choices = {
             "env.group": (self.env.group, ("declared", "trivial")),
-            "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory")),
+            "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory", "segment")),
             "encoder.context": (self.encoder.context, ("episode", "window")),
             "encoder.objective": (self.encoder.objective, ("elbo", "marginal", "both", "em")),
             "train.algorithm": (self.train.algorithm, ("stable", "pearl")),

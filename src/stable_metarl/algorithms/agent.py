@@ -105,12 +105,26 @@ class StableAgent(nn.Module):
         elif mode == "episode":  # any step of the episode so far (stationary tasks)
             frac = torch.rand(times.shape[0], T)
             idx = (frac * (times[:, None] + 1).float()).long()
-        else:  # "trajectory": any step of the whole episode, past or future (VariBAD)
+        elif mode == "trajectory":  # any step of the whole episode, past or future (VariBAD)
             idx = torch.randint(0, replay.horizon, (times.shape[0], T))
+        else:  # "segment": any step, past or future, while the same task was active (non-stationary)
+            idx = self._same_segment_steps(replay, rows, times, T)
         r = rows[:, None].expand_as(idx)
         valid = idx >= 0
         t = idx.clamp_min(0)
         return DecodeTargets(replay.obs[r, t], replay.act[r, t], replay.rew[r, t], replay.next_obs[r, t], valid)
+
+    @staticmethod
+    def _same_segment_steps(replay: EpisodicReplay, rows: torch.Tensor, times: torch.Tensor, n: int) -> torch.Tensor:
+        """Up to n random steps of each row's episode in the segment of step ``times`` (-1: none).
+
+        Draws 4n candidates and keeps those in the segment: with 600-step episodes of three
+        200-step tasks about 21 of 64 qualify, and the mask covers any shortfall."""
+        cand = torch.randint(0, replay.horizon, (times.shape[0], 4 * n))
+        seg = replay.segment[rows]  # (N, H)
+        same = torch.gather(seg, 1, cand) == seg.gather(1, times[:, None])
+        first = torch.argsort((~same).to(torch.int8), dim=1, stable=True)[:, :n]  # qualifying ones first
+        return torch.where(torch.gather(same, 1, first), torch.gather(cand, 1, first), -1)
 
     def posterior_at(self, replay: EpisodicReplay, rows: torch.Tensor, times: torch.Tensor) -> Posterior:
         """q(c, k, z | context before step t) for rows (N,) and times (N, M): leading axes (N, M).

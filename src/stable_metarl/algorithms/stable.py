@@ -69,7 +69,7 @@ class Experiment:
         if isinstance(self.env, NonStationaryEnv) and cfg.encoder.decode in ("episode", "trajectory"):
             raise ConfigError(
                 f"encoder.decode={cfg.encoder.decode!r} assumes one task per episode, but env.name="
-                f"{cfg.env.name!r} changes the task inside it: use 'window' or 'last'"
+                f"{cfg.env.name!r} changes the task inside it: use 'segment', 'window' or 'last'"
             )
         if cfg.train.start_range > 0 and not isinstance(self.env.batched(1), BatchedToyEnv):
             raise ConfigError(
@@ -113,7 +113,9 @@ class Experiment:
             persistent_actions=warmup,
             start_states=start,
         )
-        self.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
+        self.replay.add(
+            ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise, segment=ro.task_index
+        )
         self.env_steps += ro.rew.numel()
         times["collect_s"] = time.perf_counter() - t0
         stats: dict[str, float] = {"train/return": float(ro.returns.mean())}

@@ -25,6 +25,7 @@ class EpisodicReplay:
         self.task_id = torch.zeros(E, dtype=torch.long)
         self.enc = torch.zeros(E, H + 1, enc_dim)
         self.noise = torch.zeros(E, noise_dim)  # the episode's latent-sampling noise, reused when relabeling
+        self.segment = torch.zeros(E, H, dtype=torch.long)  # which task of a non-stationary schedule was active
         self.size = 0
         self.cursor = 0
 
@@ -32,14 +33,16 @@ class EpisodicReplay:
     def transition_dim(self) -> int:
         return 2 * self.obs_dim + self.act_dim + 3
 
-    def add(self, obs, act, rew, next_obs, task_id, enc, noise=None) -> torch.Tensor:
-        """Add B episodes (B, H, .); returns their row indices."""
+    def add(self, obs, act, rew, next_obs, task_id, enc, noise=None, segment=None) -> torch.Tensor:
+        """Add B episodes (B, H, .); returns their row indices. ``segment`` (B, H): the index of the
+        schedule's active task per step (non-stationary envs; 0 everywhere when omitted)."""
         B = obs.shape[0]
         rows = (self.cursor + torch.arange(B)) % self.capacity
         self.obs[rows], self.act[rows], self.rew[rows] = obs, act, rew
         self.next_obs[rows], self.task_id[rows], self.enc[rows] = next_obs, task_id, enc
         if noise is not None:
             self.noise[rows] = noise
+        self.segment[rows] = 0 if segment is None else torch.as_tensor(segment, dtype=torch.long)
         self.cursor = int((self.cursor + B) % self.capacity)
         self.size = min(self.size + B, self.capacity)
         return rows
@@ -70,7 +73,9 @@ class EpisodicReplay:
         return rows, times
 
     def state_dict(self) -> dict:
-        return {k: getattr(self, k) for k in ("obs", "act", "rew", "next_obs", "task_id", "enc", "noise")} | {
+        return {
+            k: getattr(self, k) for k in ("obs", "act", "rew", "next_obs", "task_id", "enc", "noise", "segment")
+        } | {
             "size": self.size,
             "cursor": self.cursor,
         }
@@ -78,4 +83,6 @@ class EpisodicReplay:
     def load_state_dict(self, state: dict) -> None:
         for k in ("obs", "act", "rew", "next_obs", "task_id", "enc", "noise"):
             getattr(self, k).copy_(state[k])
+        # checkpoints from before segments were stored: one task per episode
+        self.segment.copy_(state["segment"]) if "segment" in state else self.segment.zero_()
         self.size, self.cursor = int(state["size"]), int(state["cursor"])
