@@ -13,6 +13,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -153,6 +154,34 @@ def test_parallel_workers_do_not_draw_the_same_trials(tmp_path, sampler):
     studies = [open_study(spec, worker=k) for k in (0, 1)]
     drawn = [[suggest(study.ask(), params) for _ in range(3)] for study in studies]
     assert all(a != b for a, b in zip(*drawn, strict=True))
+
+
+def test_wilcoxon_pruner_stops_a_consistently_worse_trial(tmp_path):
+    from stable_metarl.config import apply_overrides, parse_overrides
+    from stable_metarl.sweep.study import SweepSpec, make_pruner
+
+    base = apply_overrides(load_preset("toy1d"), parse_overrides(["train.epochs=20", "train.eval_interval=1"]))
+    spec = SweepSpec(base, [], tmp_path, pruner="wilcoxon")
+    study = optuna.create_study(direction="maximize", pruner=make_pruner(spec))
+    rng = np.random.default_rng(0)
+    best = study.ask()
+    for epoch in range(1, 21):
+        best.report(0.8 + 0.05 * rng.standard_normal(), epoch)
+    study.tell(best, 0.8)
+
+    def pruned_after(offset: float) -> int | None:
+        trial = study.ask()
+        for epoch in range(1, 21):
+            trial.report(0.8 + offset + 0.05 * rng.standard_normal(), epoch)
+            if trial.should_prune():
+                study.tell(trial, state=optuna.trial.TrialState.PRUNED)
+                return epoch
+        study.tell(trial, 0.8 + offset)
+        return None
+
+    epoch = pruned_after(-0.5)
+    assert epoch == 12  # worse throughout: pruned at its first judged evaluation (60 % of the epochs)
+    assert pruned_after(0.0) is None  # as good as the best: runs to the end
 
 
 def test_diverging_trial_is_failed_not_fatal(tmp_path, monkeypatch):

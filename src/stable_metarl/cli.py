@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sweep-dir")
     p.add_argument("--study-name")
     p.add_argument("--objective", default="ood", choices=["ood", "test", "both"])
-    p.add_argument("--pruner", default="median", choices=["median", "none"])
+    p.add_argument("--pruner", default="median", choices=["median", "wilcoxon", "none"])
     p.add_argument("--no-baseline", action="store_true", help="do not run the preset's own values as the first trial")
     p.add_argument("overrides", nargs="*", help="key=value overrides of the preset (e.g. train.epochs=20)")
     p.set_defaults(fn=_sweep)

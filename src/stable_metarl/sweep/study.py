@@ -36,7 +36,7 @@ from stable_metarl.sweep.trial import OBJECTIVE_SPLITS, run_trial
 from stable_metarl.utils.io import atomic_write_text
 
 SAMPLERS = ("grid", "random", "tpe")
-PRUNERS = ("median", "none")
+PRUNERS = ("median", "wilcoxon", "none")
 
 
 @dataclass
@@ -113,6 +113,16 @@ def make_pruner(spec: SweepSpec):
     # Toy1D scores sit near 0 for the first third of a run whatever the parameters, so pruning on
     # early evaluations would be a coin toss: only judge trials past 60 % of their epochs.
     warmup = int(0.6 * spec.base.train.epochs)
+    if spec.pruner == "wilcoxon":
+        import warnings
+
+        # a paired signed-rank test of this trial's evaluations against the best trial's at the
+        # same epochs: prunes a trial that is consistently worse, not one that is merely below
+        # the median at one epoch. Its startup counts reported evaluations, not epochs.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            evaluations = max(2, warmup // max(1, spec.base.train.eval_interval))
+            return optuna.pruners.WilcoxonPruner(p_threshold=0.1, n_startup_steps=evaluations)
     return optuna.pruners.MedianPruner(n_startup_trials=4, n_warmup_steps=warmup)
 
 
