@@ -83,6 +83,8 @@ class EpisodicReplay:
     def load_state_dict(self, state: dict) -> None:
         for k in ("obs", "act", "rew", "next_obs", "task_id", "enc", "noise"):
             getattr(self, k).copy_(state[k])
-        # checkpoints from before segments were stored: one task per episode
-        self.segment.copy_(state["segment"]) if "segment" in state else self.segment.zero_()
+        if "segment" in state:
+            self.segment.copy_(state["segment"])
+        else:  # a checkpoint from before segments were stored: one task per episode
+            self.segment.zero_()
         self.size, self.cursor = int(state["size"]), int(state["cursor"])
