@@ -1,0 +1,77 @@
+# Best config of sweep 'toy1d_g09' (trial 16, objective 0.9306).
+env:
+  name: toy1d
+  group: declared
+  num_train_tasks: 80
+  num_test_tasks: 20
+  num_ood_tasks: 20
+encoder:
+  context: episode
+  window: 8
+  times_per_episode: 16
+  hidden: 64
+  state_input_scale: 0.1
+  reward_input_scale: 0.1
+  reward_change_scale: 5.0
+  num_channels: 1
+  num_clusters: 4
+  latent_dim: 1
+  tie_orbits: false
+  decoder_hidden: 64
+  scale_decoder: false
+  decode: trajectory
+  objective: em
+  lr: 0.002759307557158614
+  batch_size: 256
+  alpha_kl: 0.001
+  beta_kl: 0.001
+  prior_sigma: 1.2617074018117207
+  prior_range: 4.0
+  learn_prior: false
+  reward_loss_scale: 1.0
+sac:
+  hidden: 64
+  layers: 2
+  lr: 0.0003
+  batch_size: 256
+  gamma: 0.9
+  tau: 0.005
+  reward_scale: 0.1
+  target_entropy_factor: 1.0174330531848845
+  init_alpha: 0.1
+  learn_alpha: true
+  equivariant: true
+train:
+  algorithm: stable
+  epochs: 20
+  tasks_per_epoch: 20
+  initial_epochs: 5
+  warmup_actions: persistent
+  start_range: 0.0
+  recon_steps: 128
+  initial_recon_steps: 0
+  encoder_epochs: 0
+  policy_steps: 1024
+  relabel: buffer
+  policy_input: sample
+  sample_confidence: true
+  oracle_scale: 0.2
+  grid_resolution: 16
+  grid_range: 6.0
+  symmetry_breaking: latent_sample
+  buffer_episodes: 2000
+  eval_interval: 1
+  checkpoint_interval: 1
+  seed: 0
+  device: cpu
+  threads: 0
+pearl:
+  latent_dim: 5
+  hidden: 200
+  layers: 3
+  lr: 0.0003
+  kl_weight: 0.1
+  meta_batch: 16
+  context_size: 64
+  posterior_fraction: 0.5
+  exploration_episodes: 2
