@@ -121,8 +121,8 @@ class StableAgent(nn.Module):
         Draws 4n candidates and keeps those in the segment: with 600-step episodes of three
         200-step tasks about 21 of 64 qualify, and the mask covers any shortfall."""
         cand = torch.randint(0, replay.horizon, (times.shape[0], 4 * n))
-        seg = replay.segment[rows]  # (N, H)
-        same = torch.gather(seg, 1, cand) == seg.gather(1, times[:, None])
+        # index only the steps needed (a per-ELBO-step copy of whole (N, H) rows was the cost)
+        same = replay.segment[rows[:, None], cand] == replay.segment[rows, times][:, None]
         first = torch.argsort((~same).to(torch.int8), dim=1, stable=True)[:, :n]  # qualifying ones first
         return torch.where(torch.gather(same, 1, first), torch.gather(cand, 1, first), -1)
 

@@ -188,15 +188,13 @@ def recover_interrupted(study) -> list[int]:
     return retried
 
 
-def enqueue_baseline(spec: SweepSpec, study) -> bool:
+def enqueue_baseline(spec: SweepSpec, study) -> None:
     """On a new study, queue the base config's values as trial 0 (if they lie in the space)."""
     if not spec.baseline or spec.sampler == "grid" or study.get_trials(deepcopy=False):
-        return False
+        return
     values = base_values(spec.params, spec.base)
-    if values is None:
-        return False
-    study.enqueue_trial(values, user_attrs={"baseline": True})
-    return True
+    if values is not None:
+        study.enqueue_trial(values, user_attrs={"baseline": True})
 
 
 def _finished(study) -> int:
