@@ -145,6 +145,43 @@ def test_stability_leaves_out_seeds_that_never_solved_the_split():
     assert "stability_median" not in split_aggregate([{"ood": unsolved}], "ood")
 
 
+def test_envs_without_an_oracle_aggregate_their_returns():
+    """cheetah-vel's scores are NaN (no oracle): the IQM and CI are of the per-task returns."""
+    nan = float("nan")
+    rng = np.random.default_rng(0)
+
+    def seed(level):
+        returns = (level + rng.normal(0, 5, size=20)).tolist()
+        return {"ood": {"curve": [nan] * 3, "final": nan, "task_scores": [nan] * 20, "task_returns": returns}}
+
+    agg = split_aggregate([seed(-100.0), seed(-120.0)], "ood")
+    assert agg["measure"] == "return" and -125 < agg["ci_low"] < agg["iqm"] < agg["ci_high"] < -95
+    assert "stability_median" not in agg  # a ratio to the peak means nothing for negative returns
+    # a result that kept only the mean return cannot be aggregated this way: no CI, not a fake one
+    old = {"ood": {"curve": [nan], "final": nan, "task_scores": [nan] * 20, "task_returns_mean": -100.0}}
+    assert "ci_low" not in split_aggregate([old], "ood")
+    suite = {
+        "total_wall_clock_s": 60.0,
+        "envs": {
+            "cheetah-vel": {
+                "methods": {
+                    "stable": {
+                        "label": "STABLE",
+                        "seeds": [0, 1],
+                        "test": agg,
+                        "ood": agg,
+                        "env_steps": 52000,
+                        "wall_clock_s_mean": 200.0,
+                    }
+                },
+                "comparison": {"decided": False, "reason": "no baseline"},
+            }
+        },
+    }
+    md = results_markdown(suite)
+    assert "test return IQM" in md and f"{agg['iqm']:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]" in md
+
+
 def test_ood_comparison_needs_non_overlapping_intervals():
     row = lambda eq, lo, hi: {"equivariant": eq, "ood": {"ci_low": lo, "ci_high": hi, "iqm": (lo + hi) / 2}}  # noqa: E731
     rows = {"stable": row(True, 0.6, 0.9), "tigr": row(False, -1.0, 0.5), "pearl": row(False, 0.2, 0.65)}

@@ -209,6 +209,7 @@ def summarize(cfg: ExperimentConfig, metrics: list[dict], wall_s: float) -> dict
         if scores:
             st = stability(scores)
             summary[split] = {"final_score": scores[-1], **st, "scores": scores}
+            summary[split]["returns"] = [m[f"eval/{split}_return"] for m in evals if f"eval/{split}_return" in m]
         protocol = [m[f"eval/{split}_protocol_score"] for m in evals if f"eval/{split}_protocol_score" in m]
         if protocol:  # PEARL's own protocol (exploration episodes first), reported beside zero-shot
             summary[f"{split}_protocol"] = {"final_score": protocol[-1], **stability(protocol), "scores": protocol}

@@ -33,6 +33,7 @@ def rollout_results(env, tasks, ro: Rollout) -> dict:
     final_x = ro.next_obs[:, -1, : targets.shape[1]].numpy()  # toy envs and ant: position first
     return {
         "return": float(returns.mean()),
+        "returns": returns.tolist(),  # per task: what the suite aggregates where no oracle scores
         "score": float(scores.mean()),
         "scores": scores.tolist(),
         "final_distance": float(np.linalg.norm(final_x - targets, axis=-1).mean()),

@@ -10,6 +10,8 @@ from stable_metarl.eval.metrics import MIN_PEAK_FOR_STABILITY
 def _fmt(agg: dict, key: str = "iqm") -> str:
     if key not in agg:
         return f"{agg['final_median']:.3f} (median, no CI)" if "final_median" in agg else "—"
+    if agg.get("measure") == "return":
+        return f"{agg[key]:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]"
     return f"{agg[key]:.3f} [{agg['ci_low']:.3f}, {agg['ci_high']:.3f}]"
 
 
@@ -34,10 +36,12 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
     ]
     for env, block in suite["envs"].items():
         rows = block["methods"]
+        measure = "return" if any(r["test"].get("measure") == "return" for r in rows.values()) else "score"
+        what = "IQM" if measure == "score" else "return IQM"
         lines += [
             f"## {env}",
             "",
-            "| method | seeds | test IQM [95 % CI] | OOD IQM [95 % CI] | stability test | stability OOD "
+            f"| method | seeds | test {what} [95 % CI] | OOD {what} [95 % CI] | stability test | stability OOD "
             "| env steps | wall clock per seed |",
             "|---|---|---|---|---|---|---|---|",
         ]
@@ -49,7 +53,10 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
             )
         if env == "cheetah-vel":
             lines.append("")
-            lines.append("cheetah-vel: scores are NaN (no oracle); see the returns in suite.json.")
+            lines.append(
+                "cheetah-vel: undiscounted episode returns (no oracle to normalise by; higher is better); "
+                "stability is not defined for returns."
+            )
         comp = block["comparison"]
         lines.append("")
         if not comp["decided"]:

@@ -136,6 +136,8 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
             "peak": s[split]["peak"],
             "task_scores": final[split]["scores"],
             "task_returns_mean": final[split]["return"],
+            "task_returns": final[split]["returns"],
+            "return_curve": s[split].get("returns", []),
         }
         if "protocol_scores" in final[split]:
             out[f"{split}_protocol"] = {
@@ -239,7 +241,16 @@ def split_aggregate(results: list[dict], key: str) -> dict:
         return {}
     n_tasks = min(len(r["task_scores"]) for r in rows)
     matrix = np.array([r["task_scores"][:n_tasks] for r in rows], dtype=np.float64)
-    agg = {"seeds": len(rows), "final_median": float(np.median([r["final"] for r in rows]))}
+    agg = {"seeds": len(rows), "final_median": float(np.median([r["final"] for r in rows])), "measure": "score"}
+    if not np.isfinite(matrix).all() and all("task_returns" in r for r in rows):
+        # no oracle to normalise by (MuJoCo): aggregate the returns themselves; no stability,
+        # since a ratio to the peak means nothing for returns that can be negative
+        n_tasks = min(len(r["task_returns"]) for r in rows)
+        matrix = np.array([r["task_returns"][:n_tasks] for r in rows], dtype=np.float64)
+        agg.update(measure="return", final_median=float(np.median(matrix.mean(axis=1))))
+        lo, hi = stratified_bootstrap_ci(matrix)
+        agg.update(iqm=iqm(matrix), ci_low=lo, ci_high=hi)
+        return agg
     if np.isfinite(matrix).all():
         lo, hi = stratified_bootstrap_ci(matrix)
         agg.update(iqm=iqm(matrix), ci_low=lo, ci_high=hi)
