@@ -216,7 +216,9 @@ def test_replay_keeps_which_task_of_a_schedule_was_active():
         Experiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "trajectory"}))
 
 
-@pytest.mark.parametrize("env_name, latent", [("toy1d", 1), ("toy2d-c4", 2), ("toy1d-nonstationary", 1)])
+@pytest.mark.parametrize(
+    "env_name, latent", [("toy1d", 1), ("toy2d-c4", 2), ("toy1d-nonstationary", 1), ("toy1d-multi", 1)]
+)
 def test_report_writes_figures_and_summary(tmp_path, monkeypatch, env_name, latent):
     from stable_metarl.viz import plots
     from stable_metarl.viz.report import write_report

@@ -20,11 +20,17 @@ def _save(fig, path: Path) -> Path:
 
 
 def learning_curves(runs: dict[str, list[list[dict]]], path: Path, x_key: str = "epoch") -> Path:
-    """runs: label -> list over seeds of metric records. Mean with min-max band over seeds."""
+    """runs: label -> list over seeds of metric records. Mean with min-max band over seeds.
+
+    Normalised scores where the env has them; returns where it has no oracle (MuJoCo)."""
+    records = [m for seeds in runs.values() for s in seeds for m in s]
+    has_scores = any(np.isfinite(m.get(f"eval/{sp}_score", np.nan)) for m in records for sp in ("test", "ood"))
+    metric = "score" if has_scores else "return"
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
     for ax, split in zip(axes, ("test", "ood"), strict=True):
+        key = f"eval/{split}_{metric}"
         for label, seeds in runs.items():
-            curves = [[(m[x_key], m[f"eval/{split}_score"]) for m in s if f"eval/{split}_score" in m] for s in seeds]
+            curves = [[(m[x_key], m[key]) for m in s if key in m] for s in seeds]
             curves = [c for c in curves if c]
             if not curves:
                 continue
@@ -33,38 +39,56 @@ def learning_curves(runs: dict[str, list[list[dict]]], path: Path, x_key: str = 
             y = np.array([[p[1] for p in c[:n]] for c in curves])
             ax.plot(x, y.mean(0), label=f"{label} ({len(curves)} seeds)")
             ax.fill_between(x, y.min(0), y.max(0), alpha=0.2)
-        ax.axhline(1.0, color="k", lw=0.5, ls="--")
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_title(f"{'in-distribution test' if split == 'test' else 'OOD (mirrored)'} goals")
+        if metric == "score":
+            ax.axhline(1.0, color="k", lw=0.5, ls="--")
+            ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_title(f"{'in-distribution test' if split == 'test' else 'OOD'} tasks")
         ax.set_xlabel(x_key.replace("_", " "))
-    axes[0].set_ylabel("normalised score (0 = still, 1 = oracle)")
+    axes[0].set_ylabel("normalised score (0 = still, 1 = oracle)" if metric == "score" else "episode return")
     axes[0].legend(fontsize=8)
     return _save(fig, path)
 
 
-def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int = 8) -> Path:
+def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks: int = 8, dt: float = 1.0) -> Path:
     """Agent position over an episode (solid) against its goal (dashed), per split.
 
-    A planar env (2-D positions and goals: Toy2D) gets its paths in the plane instead, each
-    ending at a cross and its goal a star of the same colour, so a mirrored or rotated goal
-    reached zero-shot is visible at a glance.
+    Velocity tasks (Toy1D-multi's second family, cheetah-vel) get their own row: the velocity
+    (change of x per step over ``dt``) against the target velocity, since a target velocity drawn
+    as a position would claim a goal the agent never had. A planar env (2-D positions and goals:
+    Toy2D) gets its paths in the plane instead, each ending at a cross and its goal a star of the
+    same colour, so a mirrored or rotated goal reached zero-shot is visible at a glance.
     """
     split, ro = next(iter(rollouts.items()))
     if ro.next_obs.shape[-1] == 2 and _goals_over_time(tasks_by_split[split][0], ro, 0).shape[-1] == 2:
         return _paths_in_plane(rollouts, tasks_by_split, path, max_tasks)
-    fig, axes = plt.subplots(1, len(rollouts), figsize=(5 * len(rollouts), 3.8), sharey=True)
-    axes = np.atleast_1d(axes)
-    for ax, (split, ro) in zip(axes, rollouts.items(), strict=True):
+    families = [f for f in ("goal", "velocity") if any(_family(t) == f for ts in tasks_by_split.values() for t in ts)]
+    fig, axes = plt.subplots(
+        len(families), len(rollouts), figsize=(5 * len(rollouts), 3.8 * len(families)), squeeze=False
+    )
+    for col, (split, ro) in enumerate(rollouts.items()):
         tasks = tasks_by_split[split]
         x = ro.next_obs[:, :, 0].numpy()
-        for i in range(min(max_tasks, len(tasks))):
-            (line,) = ax.plot(np.arange(1, x.shape[1] + 1), x[i], lw=1.2)
-            goal = _goals_over_time(tasks[i], ro, i)[:, 0]  # a step line when the task changes mid-episode
-            ax.plot(np.arange(1, goal.size + 1), goal, color=line.get_color(), ls="--", lw=0.8)
-        ax.set_title(f"{split}: position (solid) vs goal (dashed)")
-        ax.set_xlabel("step")
-    axes[0].set_ylabel("x")
+        start = ro.obs[:, :1, 0].numpy()
+        v = np.diff(np.concatenate([start, x], axis=1), axis=1) / dt
+        for row, fam in enumerate(families):
+            ax = axes[row, col]
+            picked = [i for i in range(len(tasks)) if _family(tasks[i]) == fam][:max_tasks]
+            for i in picked:
+                y = x[i] if fam == "goal" else v[i]
+                (line,) = ax.plot(np.arange(1, y.size + 1), y, lw=1.2)
+                target = _goals_over_time(tasks[i], ro, i)[:, 0]  # a step line when the task changes mid-episode
+                ax.plot(np.arange(1, target.size + 1), target, color=line.get_color(), ls="--", lw=0.8)
+            what = "position (solid) vs goal" if fam == "goal" else "velocity (solid) vs target velocity"
+            ax.set_title(f"{split}: {what} (dashed)")
+            ax.set_xlabel("step")
+            if col == 0:
+                ax.set_ylabel("x" if fam == "goal" else "velocity")
     return _save(fig, path)
+
+
+def _family(task) -> str:
+    """A task's family name; a non-stationary schedule's is that of its first task."""
+    return getattr(getattr(task, "tasks", [task])[0], "family_name", "goal")
 
 
 def _goals_over_time(task, ro, i: int) -> np.ndarray:

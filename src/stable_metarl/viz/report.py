@@ -34,6 +34,12 @@ def run_label(run_dir: Path, summary: dict) -> str:
     return f"{summary['env']} / {method}"
 
 
+def _velocity_dt(env) -> float:
+    """Time per step in the env's own velocity (toy: step size; MuJoCo: dt), for the velocity plot."""
+    env = getattr(env, "base", env)  # a non-stationary wrapper
+    return float(getattr(env, "step_size", None) or getattr(env, "dt", 1.0))
+
+
 def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]]:
     from stable_metarl.algorithms.stable import load_experiment
 
@@ -49,17 +55,21 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
     ]
     exp = load_experiment(run_dirs[0])
     _, rollouts = exp.evaluate()
-    figs.append(plots.positions_vs_goals(rollouts, exp.eval_tasks, out / "positions_vs_goals.png"))
+    positions = out / "positions_vs_goals.png"
+    figs.append(plots.positions_vs_goals(rollouts, exp.eval_tasks, positions, dt=_velocity_dt(exp.env)))
     figs.append(plots.encoding_over_episode(rollouts, exp.eval_tasks, out / "encoding.png"))
     lines = [
-        "| run | env | method | seed | test final | OOD final | test stability | wall clock s |",
-        "|---|---|---|---|---|---|---|---|",
+        "| run | env | method | seed | test final | OOD final | test stability | test return | OOD return "
+        "| wall clock s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for rd, s in rows:
         t, o = s.get("test", {}), s.get("ood", {})
         nan = float("nan")
         cells = [t.get("final_score", nan), o.get("final_score", nan), t.get("stability", nan)]
         scores = " | ".join(f"{c:.3f}" for c in cells)
+        # runs summarised before returns were kept have none
+        scores += "".join(f" | {(x.get('returns') or [nan])[-1]:.1f}" for x in (t, o))
         method = run_label(rd, s).split(" / ", 1)[1]
         lines.append(f"| {rd.name} | {s['env']} | {method} | {s['seed']} | {scores} | {s['wall_clock_s']:.0f} |")
     lines += ["", f"Trajectories and encodings: first run ({run_dirs[0]}), deterministic policy, zero-shot.", ""]
