@@ -172,13 +172,24 @@ def test_envs_without_an_oracle_aggregate_their_returns():
                         "ood": agg,
                         "env_steps": 52000,
                         "wall_clock_s_mean": 200.0,
-                    }
+                        "wall_clock_s_total": 400.0,
+                    },
+                    "stable_protocol": {  # a second row of the same runs: not counted twice
+                        "label": "STABLE — own protocol",
+                        "seeds": [0, 1],
+                        "test": agg,
+                        "ood": agg,
+                        "env_steps": 52000,
+                        "wall_clock_s_mean": 200.0,
+                        "wall_clock_s_total": 400.0,
+                    },
                 },
                 "comparison": {"decided": False, "reason": "no baseline"},
             }
         },
     }
     md = results_markdown(suite)
+    assert "2 runs, 0.11 h of wall clock in all" in md
     assert "test return IQM" in md and f"{agg['iqm']:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]" in md
 
 

@@ -57,6 +57,11 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 "cheetah-vel: undiscounted episode returns (no oracle to normalise by; higher is better); "
                 "stability is not defined for returns."
             )
+        # a method's protocol row shares its runs: count each method's runs once
+        env_wall = sum(r["wall_clock_s_total"] for name, r in rows.items() if not name.endswith("_protocol"))
+        n_runs = sum(len(r["seeds"]) for name, r in rows.items() if not name.endswith("_protocol"))
+        lines.append("")
+        lines.append(f"{n_runs} runs, {env_wall / 3600:.2f} h of wall clock in all (one run per core).")
         comp = block["comparison"]
         lines.append("")
         if not comp["decided"]:
