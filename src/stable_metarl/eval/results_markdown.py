@@ -61,7 +61,8 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         env_wall = sum(r["wall_clock_s_total"] for name, r in rows.items() if not name.endswith("_protocol"))
         n_runs = sum(len(r["seeds"]) for name, r in rows.items() if not name.endswith("_protocol"))
         lines.append("")
-        lines.append(f"{n_runs} runs, {env_wall / 3600:.2f} h of wall clock in all (one run per core).")
+        runs = f"{n_runs} run" + ("s" if n_runs != 1 else "")
+        lines.append(f"{runs}, {env_wall / 3600:.2f} h of wall clock in all (one run per core).")
         comp = block["comparison"]
         lines.append("")
         if not comp["decided"]:
