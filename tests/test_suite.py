@@ -160,34 +160,12 @@ def test_envs_without_an_oracle_aggregate_their_returns():
     # a result that kept only the mean return cannot be aggregated this way: no CI, not a fake one
     old = {"ood": {"curve": [nan], "final": nan, "task_scores": [nan] * 20, "task_returns_mean": -100.0}}
     assert "ci_low" not in split_aggregate([old], "ood")
-    suite = {
-        "total_wall_clock_s": 60.0,
-        "envs": {
-            "cheetah-vel": {
-                "methods": {
-                    "stable": {
-                        "label": "STABLE",
-                        "seeds": [0, 1],
-                        "test": agg,
-                        "ood": agg,
-                        "env_steps": 52000,
-                        "wall_clock_s_mean": 200.0,
-                        "wall_clock_s_total": 400.0,
-                    },
-                    "stable_protocol": {  # a second row of the same runs: not counted twice
-                        "label": "STABLE — own protocol",
-                        "seeds": [0, 1],
-                        "test": agg,
-                        "ood": agg,
-                        "env_steps": 52000,
-                        "wall_clock_s_mean": 200.0,
-                        "wall_clock_s_total": 400.0,
-                    },
-                },
-                "comparison": {"decided": False, "reason": "no baseline"},
-            }
-        },
-    }
+    row = {"label": "STABLE", "seeds": [0, 1], "test": agg, "ood": agg, "env_steps": 52000,
+           "wall_clock_s_mean": 200.0, "wall_clock_s_total": 400.0}  # fmt: skip
+    # a method's protocol row is a second row of the same runs: they are not counted twice
+    methods = {"stable": row, "stable_protocol": dict(row, label="STABLE — own protocol")}
+    comparison = {"decided": False, "reason": "no baseline"}
+    suite = {"total_wall_clock_s": 60.0, "envs": {"cheetah-vel": {"methods": methods, "comparison": comparison}}}
     md = results_markdown(suite)
     assert "2 runs, 0.11 h of wall clock in all" in md
     assert "test return IQM" in md and f"{agg['iqm']:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]" in md
