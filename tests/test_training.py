@@ -269,3 +269,19 @@ def test_oracle_encodings_are_the_true_task_and_survive_relabeling():
     assert torch.allclose(exp.replay.enc[:n], expected)
     exp.agent.relabel_buffer(exp.replay)
     assert torch.allclose(exp.replay.enc[:n], expected)
+
+
+def test_oracle_trains_no_encoder_but_its_policy():
+    """The oracle acts on the true task, so ELBO steps would only cost time (42 % of a run)."""
+    exp = Experiment(tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none"}))
+    calls = []
+    real = exp.agent.elbo_step
+    exp.agent.elbo_step = lambda replay: calls.append(exp.epoch) or real(replay)
+    before = [p.detach().clone() for p in exp.agent.encoder.parameters()]
+    policy_before = [p.detach().clone() for p in exp.agent.policy.parameters()]
+    for _ in range(3):
+        record = exp.run_epoch()
+    assert calls == [] and not any(k.startswith("elbo/") for k in record)
+    assert all(torch.equal(a, b) for a, b in zip(before, exp.agent.encoder.parameters(), strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(policy_before, exp.agent.policy.parameters(), strict=True))
+    assert exp.sac_updates > 0 and np.isfinite(record["eval/test_score"])

@@ -121,7 +121,10 @@ class Experiment:
         stats: dict[str, float] = {"train/return": float(ro.returns.mean())}
         if self.epoch + 1 >= tr.initial_epochs:
             t0 = time.perf_counter()
-            train_encoder = tr.encoder_epochs == 0 or self.epoch < tr.encoder_epochs
+            # an oracle acts on the true task: its encoder is never read, so it is not trained
+            # (that was 42 % of a Toy1D oracle run's wall clock)
+            frozen = tr.encoder_epochs and self.epoch >= tr.encoder_epochs
+            train_encoder = not self.agent.encodings_fixed and not frozen
             steps = tr.recon_steps if train_encoder else 0
             if self.epoch + 1 == max(tr.initial_epochs, 1):  # the first update epoch: pretrain on the warm-up data
                 steps += tr.initial_recon_steps
