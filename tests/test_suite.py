@@ -19,6 +19,7 @@ from stable_metarl.eval.suite import (
     METHODS,
     adopt_run,
     aggregate,
+    declared_group_order,
     job_config,
     ood_comparison,
     run_suite,
@@ -165,9 +166,12 @@ def test_envs_without_an_oracle_aggregate_their_returns():
     # a method's protocol row is a second row of the same runs: they are not counted twice
     methods = {"stable": row, "stable_protocol": dict(row, label="STABLE — own protocol")}
     comparison = {"decided": False, "reason": "no baseline"}
-    suite = {"total_wall_clock_s": 60.0, "envs": {"cheetah-vel": {"methods": methods, "comparison": comparison}}}
+    env = {"methods": methods, "comparison": comparison, "declared_group_order": declared_group_order("cheetah-vel")}
+    suite = {"total_wall_clock_s": 60.0, "envs": {"cheetah-vel": env}}
     md = results_markdown(suite)
     assert "2 runs, 0.11 h of wall clock in all" in md
+    assert env["declared_group_order"] == 1 and "STABLE here is the TIGR-style agent" in md
+    assert declared_group_order("toy1d") == 2 and declared_group_order("toy2d-c4") == 4
     assert "test return IQM" in md and f"{agg['iqm']:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]" in md
 
 

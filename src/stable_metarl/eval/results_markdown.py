@@ -63,6 +63,13 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         lines.append("")
         runs = f"{n_runs} run" + ("s" if n_runs != 1 else "")
         lines.append(f"{runs}, {env_wall / 3600:.2f} h of wall clock in all (one run per core).")
+        if block.get("declared_group_order") == 1:
+            lines += [
+                "",
+                f"{env} declares no symmetry (its group is trivial), so STABLE here is the TIGR-style agent "
+                "and the plain-policy ablation is STABLE as well: the same computation, which on CPU "
+                "gives the same numbers.",
+            ]
         comp = block["comparison"]
         lines.append("")
         if not comp["decided"]:

@@ -292,9 +292,24 @@ def aggregate(results_dir: Path) -> dict:
                 if any(extra in r for r in results):
                     rows[method][extra] = {str(r["seed"]): r[extra] for r in results if extra in r}
             out["total_wall_clock_s"] += wall
-        out["envs"][env] = {"methods": rows, "comparison": ood_comparison(rows)}
+        out["envs"][env] = {
+            "methods": rows,
+            "comparison": ood_comparison(rows),
+            "declared_group_order": declared_group_order(load_preset(ENVS[env]).env.name),
+        }
     atomic_write_text(results_dir.parent / "suite.json", json.dumps(out, indent=2))
     return out
+
+
+def declared_group_order(env_name: str) -> int:
+    """|G| of the symmetry the env declares; 1 means equivariant STABLE is TIGR-style there."""
+    from stable_metarl.envs import make_env
+
+    env = make_env(env_name)
+    try:
+        return int(env.symmetry.group.order)
+    finally:
+        env.close()
 
 
 def ood_comparison(rows: dict) -> dict:
