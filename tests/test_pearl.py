@@ -86,6 +86,7 @@ def test_pearl_trains_evaluates_both_protocols_and_resumes_identically(tmp_path)
     for split in ("test", "ood"):
         assert len(full.summary[split]["scores"]) == 3
         assert len(full.summary[f"{split}_protocol"]["scores"]) == 3
+        assert len(full.summary[f"{split}_protocol"]["returns"]) == 3  # what an env without an oracle reports
     assert full.summary["algorithm"] == "pearl"
     train(tiny(), tmp_path / "cut", progress=False, stop_after_epochs=2)
     resumed = train(None, tmp_path / "cut", resume=True, progress=False)
@@ -93,7 +94,8 @@ def test_pearl_trains_evaluates_both_protocols_and_resumes_identically(tmp_path)
     assert resumed.summary["ood_protocol"]["scores"] == full.summary["ood_protocol"]["scores"]
     exp = load_experiment(tmp_path / "full")
     results, rollouts = exp.evaluate()
-    assert set(results["test"]) >= {"score", "protocol_score", "protocol_scores"}
+    assert set(results["test"]) >= {"score", "protocol_score", "protocol_scores", "protocol_returns"}
+    assert len(results["test"]["protocol_returns"]) == len(exp.eval_tasks["test"])
     assert rollouts["ood"].posterior_means.shape[-1] == exp.cfg.pearl.latent_dim
 
 

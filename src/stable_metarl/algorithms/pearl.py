@@ -277,6 +277,7 @@ class PearlExperiment:
             results[split]["protocol_return"] = protocol["return"]
             results[split]["protocol_score"] = protocol["score"]
             results[split]["protocol_scores"] = protocol["scores"]
+            results[split]["protocol_returns"] = protocol["returns"]
             rollouts[split] = zero_shot
         return results, rollouts
 

@@ -216,6 +216,8 @@ def summarize(cfg: ExperimentConfig, metrics: list[dict], wall_s: float) -> dict
         protocol = [m[f"eval/{split}_protocol_score"] for m in evals if f"eval/{split}_protocol_score" in m]
         if protocol:  # PEARL's own protocol (exploration episodes first), reported beside zero-shot
             summary[f"{split}_protocol"] = {"final_score": protocol[-1], **stability(protocol), "scores": protocol}
+            key = f"eval/{split}_protocol_return"
+            summary[f"{split}_protocol"]["returns"] = [m[key] for m in evals if key in m]
     summary["eval_epochs"] = [m["epoch"] for m in evals]
     summary["group"] = cfg.env.group
     summary["algorithm"] = cfg.train.algorithm

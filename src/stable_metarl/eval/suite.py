@@ -146,6 +146,8 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
                 "last_window": s[f"{split}_protocol"]["last_window"],
                 "stability": s[f"{split}_protocol"]["stability"],
                 "task_scores": final[split]["protocol_scores"],
+                "task_returns": final[split]["protocol_returns"],
+                "return_curve": s[f"{split}_protocol"].get("returns", []),
             }
     if env == "toy1d-nonstationary":
         out["readaptation"] = {
