@@ -66,9 +66,9 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         if block.get("declared_group_order") == 1:
             lines += [
                 "",
-                f"{env} declares no symmetry (its group is trivial), so STABLE here is the TIGR-style agent "
-                "and the plain-policy ablation is STABLE as well: the same computation, which on CPU "
-                "gives the same numbers.",
+                f"{env} declares no symmetry (its group is trivial), so every network is a plain one (the "
+                "oracle's too), STABLE here is the TIGR-style agent and the plain-policy ablation is STABLE "
+                "as well: the same computation, which on CPU gives the same numbers.",
             ]
         comp = block["comparison"]
         lines.append("")
