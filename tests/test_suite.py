@@ -170,7 +170,7 @@ def test_envs_without_an_oracle_aggregate_their_returns():
     suite = {"total_wall_clock_s": 60.0, "envs": {"cheetah-vel": env}}
     md = results_markdown(suite)
     assert "2 runs, 0.11 h of wall clock in all" in md
-    assert env["declared_group_order"] == 1 and "STABLE here is the TIGR-style agent" in md
+    assert env["declared_group_order"] == 1 and "STABLE here is the TIGR-style agent: the same computation" in md
     assert declared_group_order("toy1d") == 2 and declared_group_order("toy2d-c4") == 4
     assert "test return IQM" in md and f"{agg['iqm']:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]" in md
 

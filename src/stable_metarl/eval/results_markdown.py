@@ -67,8 +67,9 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
             lines += [
                 "",
                 f"{env} declares no symmetry (its group is trivial), so every network is a plain one (the "
-                "oracle's too), STABLE here is the TIGR-style agent and the plain-policy ablation is STABLE "
-                "as well: the same computation, which on CPU gives the same numbers.",
+                "oracle's too) and STABLE here is the TIGR-style agent: the same computation, which on CPU "
+                "gives the same numbers. The plain-policy ablation is the same method too, but its policy "
+                "is built from torch layers, initialised from other random draws.",
             ]
         comp = block["comparison"]
         lines.append("")
