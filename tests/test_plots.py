@@ -50,3 +50,22 @@ def test_learning_curves_fall_back_to_returns_without_scores(drawn, tmp_path):
     plots.learning_curves({"toy": [scored]}, tmp_path / "s.png")
     assert drawn[0].axes[0].get_ylabel().startswith("normalised score")
     np.testing.assert_allclose(drawn[0].axes[0].get_lines()[0].get_ydata(), [0.5, 0.5, 0.5])
+
+
+@pytest.mark.parametrize(
+    "cfg, label",
+    [
+        ({}, "toy1d / STABLE"),
+        ({"train": {"relabel": "batch"}}, "toy1d / STABLE, relabel per batch"),
+        ({"sac": {"equivariant": False}}, "toy1d / STABLE, plain policy"),
+        ({"train": {"algorithm": "pearl"}}, "toy1d / PEARL"),
+    ],
+)
+def test_run_labels_tell_the_suite_methods_apart(tmp_path, cfg, label):
+    """The report's learning curves group runs by label: two methods must never share one."""
+    import yaml
+
+    from stable_metarl.viz.report import run_label
+
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    assert run_label(tmp_path, {"env": "toy1d", "group": "declared"}) == label

@@ -31,6 +31,8 @@ def run_label(run_dir: Path, summary: dict) -> str:
             method += f", {train['policy_input']} input"
         if not cfg.get("sac", {}).get("equivariant", True):
             method += ", plain policy"
+        if train.get("relabel", "buffer") != "buffer":
+            method += f", relabel per {train['relabel']}"
     return f"{summary['env']} / {method}"
 
 
