@@ -237,22 +237,23 @@ def _saved_config(result: Path, run_dir: Path) -> ExperimentConfig | None:
     return load_run_config(run_dir) if (run_dir / "config.yaml").exists() else None
 
 
+def _task_matrix(rows: list[dict], field: str) -> np.ndarray:
+    """(seeds, tasks) of one per-task field, cut to the fewest tasks any seed has."""
+    n_tasks = min(len(r[field]) for r in rows)
+    return np.array([r[field][:n_tasks] for r in rows], dtype=np.float64)
+
+
 def split_aggregate(results: list[dict], key: str) -> dict:
     rows = [r[key] for r in results if key in r]
     if not rows:
         return {}
-    n_tasks = min(len(r["task_scores"]) for r in rows)
-    matrix = np.array([r["task_scores"][:n_tasks] for r in rows], dtype=np.float64)
+    matrix = _task_matrix(rows, "task_scores")
     agg = {"seeds": len(rows), "final_median": float(np.median([r["final"] for r in rows])), "measure": "score"}
     if not np.isfinite(matrix).all() and all("task_returns" in r for r in rows):
-        # no oracle to normalise by (MuJoCo): aggregate the returns themselves; no stability,
-        # since a ratio to the peak means nothing for returns that can be negative
-        n_tasks = min(len(r["task_returns"]) for r in rows)
-        matrix = np.array([r["task_returns"][:n_tasks] for r in rows], dtype=np.float64)
+        # no oracle to normalise by (MuJoCo): aggregate the returns themselves. Their curves are
+        # NaN scores, so no stability follows below (a ratio to the peak means nothing for them).
+        matrix = _task_matrix(rows, "task_returns")
         agg.update(measure="return", final_median=float(np.median(matrix.mean(axis=1))))
-        lo, hi = stratified_bootstrap_ci(matrix)
-        agg.update(iqm=iqm(matrix), ci_low=lo, ci_high=hi)
-        return agg
     if np.isfinite(matrix).all():
         lo, hi = stratified_bootstrap_ci(matrix)
         agg.update(iqm=iqm(matrix), ci_low=lo, ci_high=hi)
