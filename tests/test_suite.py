@@ -12,6 +12,7 @@ from stable_metarl.algorithms.stable import Experiment, train
 from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
+from stable_metarl.eval.coverage import coverage
 from stable_metarl.eval.metrics import stability
 from stable_metarl.eval.readaptation import segment_readaptation
 from stable_metarl.eval.results_markdown import results_markdown
@@ -235,3 +236,29 @@ def test_plain_policy_ablation_keeps_the_encoder_equivariant_and_the_policy_plai
     d = sp.state.dim
     policy_mean = lambda x: agent.policy.distribution(x[:, :d], x[:, d:])[0]  # noqa: E731
     assert equivariance_error(policy_mean, [state_enc], [sp.action], [x]) > 1e-3
+
+
+def test_coverage_counts_missing_seeds_and_estimates_their_cost_from_measured_times():
+    walls = {
+        "toy1d": {"stable": [100.0, 110.0], "abl_relabel_batch": [525.0]},  # 5x STABLE's 105
+        "toy2d": {"stable": [200.0] * 5, "tigr": [150.0] * 5},
+        "toy1d-multi": {"tigr": [80.0, 120.0]},
+    }
+    cov = coverage(walls, ["stable", "tigr", "abl_relabel_batch"])
+    toy1d, toy2d, multi = (cov["envs"][e] for e in ("toy1d", "toy2d", "toy1d-multi"))
+    assert toy1d["stable"] == {"done": 2, "planned": 5, "missing": 3, "per_seed_s": 105.0, "estimate": "measured"}
+    assert toy2d["abl_relabel_batch"]["per_seed_s"] == pytest.approx(1000.0)  # its ratio on toy1d
+    assert toy1d["tigr"]["per_seed_s"] == pytest.approx(105 * 0.75)  # ratio 150/200 measured on toy2d
+    assert multi["stable"]["estimate"] == "median of the env's methods" and multi["stable"]["per_seed_s"] == 100.0
+    assert toy2d["stable"]["missing"] == toy2d["tigr"]["missing"] == 0
+    nonstationary = cov["envs"]["toy1d-nonstationary"]
+    assert all("per_seed_s" not in c for c in nonstationary.values())  # nothing ran there: unknown
+    assert cov["envs"]["cheetah-vel"]["stable"]["planned"] == 2
+    assert cov["missing_unknown_cost"] == 15 + 3 * 2
+    # toy1d: 3 stable, 5 tigr, 4 relabel; toy2d: 5 relabel; toy1d-multi: 5 stable, 3 tigr, 5 relabel
+    expected = 3 * 105 + 5 * 78.75 + 4 * 525 + 5 * 1000 + (5 + 3 + 5) * 100
+    assert cov["missing_s"] == pytest.approx(expected)
+    assert cov["missing_runs"] == 12 + 5 + 13 + 15 + 6
+    md = results_markdown({"total_wall_clock_s": 1.0, "envs": {}, "coverage": cov})
+    assert "| toy1d | 2/5 | 0/5 | 1/5 | 12 | " in md and "| cheetah-vel | 0/2 | 0/2 | 0/2 | 6 | 0.0 h + unknown |" in md
+    assert f"{cov['missing_s'] / 3600:.1f} h of one core" in md

@@ -34,6 +34,8 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         f"Total wall clock of every run below: {suite['total_wall_clock_s'] / 3600:.2f} h on this machine.",
         "",
     ]
+    if "coverage" in suite:
+        lines += [_coverage_summary(suite["coverage"]), ""]
     for env, block in suite["envs"].items():
         rows = block["methods"]
         measure = "return" if any(r["test"].get("measure") == "return" for r in rows.values()) else "score"
@@ -109,4 +111,40 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                         cells = [" / ".join(f"{p:.2f}" for p in fam.get(str(f), [])) or "—" for f in (0, 1)]
                         lines.append(f"| {seed} | {split} | {cells[0]} | {cells[1]} | {ch['separation']:.2f} |")
         lines.append("")
+    if "coverage" in suite:
+        lines += _coverage_table(suite["coverage"])
     return "\n".join(lines) + "\n"
+
+
+def _coverage_summary(cov: dict) -> str:
+    planned = sum(c["planned"] for cells in cov["envs"].values() for c in cells.values())
+    unknown = f" ({cov['missing_unknown_cost']} of them at an unknown cost)" if cov["missing_unknown_cost"] else ""
+    return (
+        f"Plan: {planned - cov['missing_runs']} of {planned} runs done (5 seeds of every method on each toy env, "
+        f"2 on cheetah-vel). The other {cov['missing_runs']}{unknown} would take about "
+        f"{cov['missing_s'] / 3600:.1f} h of one core, {cov['missing_s'] / 7200:.1f} h with one run on each of "
+        "2 cores (the coverage table at the end)."
+    )
+
+
+def _coverage_table(cov: dict) -> list[str]:
+    methods = list(next(iter(cov["envs"].values())))
+    lines = [
+        "## Coverage of the plan",
+        "",
+        "Seeds done / planned per env and method, and what the missing ones would cost on one core. "
+        "A missing run's time is its method's measured time on that env, else its median ratio to "
+        "STABLE elsewhere times STABLE's time there, else STABLE's time there, else the median over "
+        "the env's methods.",
+        "",
+        "| env | " + " | ".join(methods) + " | missing runs | about (one core) |",
+        "|---" * (len(methods) + 3) + "|",
+    ]
+    for env, cells in cov["envs"].items():
+        missing = [c for c in cells.values() if c["missing"]]
+        hours = sum(c["missing"] * c["per_seed_s"] for c in missing if "per_seed_s" in c) / 3600
+        cost = f"{hours:.1f} h" + (" + unknown" if any("per_seed_s" not in c for c in missing) else "")
+        row = " | ".join(f"{c['done']}/{c['planned']}" for c in cells.values())
+        lines.append(f"| {env} | {row} | {sum(c['missing'] for c in missing)} | {cost} |")
+    lines.append("")
+    return lines

@@ -25,6 +25,7 @@ from stable_metarl.config import (
     load_run_config,
 )
 from stable_metarl.eval.channels import channel_probabilities
+from stable_metarl.eval.coverage import coverage
 from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci
 from stable_metarl.eval.readaptation import segment_readaptation, summarize_readaptation
 from stable_metarl.utils.io import atomic_write_text
@@ -272,6 +273,8 @@ def aggregate(results_dir: Path) -> dict:
         r = json.loads(path.read_text())
         per.setdefault(r["env"], {}).setdefault(r["method"], []).append(r)
     out: dict = {"envs": {}, "total_wall_clock_s": 0.0}
+    walls = {env: {m: [r["wall_clock_s"] for r in rs] for m, rs in methods.items()} for env, methods in per.items()}
+    out["coverage"] = coverage(walls, list(METHODS))
     for env, methods in per.items():
         rows = {}
         for method, results in methods.items():
