@@ -66,7 +66,8 @@ def main(argv=None) -> int:
             overrides=overrides,
             shard=(k, n),
         )
-    suite = aggregate(args.results)
+    # the plan's coverage belongs to the suite's own results, not to a pilot's folder
+    suite = aggregate(args.results, plan=args.results.resolve() == (HERE / "results" / "suite").resolve())
     atomic_write_text(args.markdown, results_markdown(suite))
     print(f"wrote {args.results.parent / 'suite.json'} and {args.markdown}")
     if args.figures is not None:

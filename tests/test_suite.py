@@ -77,6 +77,9 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
         assert row["seeds"] == [0, 1]
     md = results_markdown(suite)
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
+    assert suite["coverage"]["envs"]["toy1d"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
+    pilot = aggregate(results, plan=False)  # a pilot's few runs are no plan's part
+    assert "coverage" not in pilot and "Plan:" not in results_markdown(pilot)
     report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
     assert "| toy1d | STABLE | 0 |" in report and "| toy1d | PEARL | 1 |" in report
 

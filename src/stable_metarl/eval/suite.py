@@ -265,8 +265,9 @@ def split_aggregate(results: list[dict], key: str) -> dict:
     return agg
 
 
-def aggregate(results_dir: Path) -> dict:
-    """suite.json: per env and method (PEARL's own protocol as its own row)."""
+def aggregate(results_dir: Path, *, plan: bool = True) -> dict:
+    """suite.json: per env and method (PEARL's own protocol as its own row), and with ``plan``
+    the coverage of the suite's plan (off for pilots, a few runs that are no plan's part)."""
     results_dir = Path(results_dir)
     per: dict[str, dict[str, list[dict]]] = {}
     for path in sorted(results_dir.glob("*/*/seed*.json")):
@@ -274,7 +275,8 @@ def aggregate(results_dir: Path) -> dict:
         per.setdefault(r["env"], {}).setdefault(r["method"], []).append(r)
     out: dict = {"envs": {}, "total_wall_clock_s": 0.0}
     walls = {env: {m: [r["wall_clock_s"] for r in rs] for m, rs in methods.items()} for env, methods in per.items()}
-    out["coverage"] = coverage(walls, list(METHODS))
+    if plan:
+        out["coverage"] = coverage(walls, list(METHODS))
     for env, methods in per.items():
         rows = {}
         for method, results in methods.items():
