@@ -119,9 +119,13 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
 def _coverage_summary(cov: dict) -> str:
     planned = sum(c["planned"] for cells in cov["envs"].values() for c in cells.values())
     unknown = f" ({cov['missing_unknown_cost']} of them at an unknown cost)" if cov["missing_unknown_cost"] else ""
+    by_count: dict[int, list[str]] = {}
+    for env, cells in cov["envs"].items():
+        by_count.setdefault(next(iter(cells.values()))["planned"], []).append(env)
+    seeds = "; ".join(f"{n} on {', '.join(envs)}" for n, envs in by_count.items())
     return (
-        f"Plan: {planned - cov['missing_runs']} of {planned} runs done (5 seeds of every method on each toy env, "
-        f"2 on cheetah-vel). The other {cov['missing_runs']}{unknown} would take about "
+        f"Plan: {planned - cov['missing_runs']} of {planned} runs done (seeds of every method: {seeds}). "
+        f"The other {cov['missing_runs']}{unknown} would take about "
         f"{cov['missing_s'] / 3600:.1f} h of one core, {cov['missing_s'] / 7200:.1f} h with one run on each of "
         "2 cores (the coverage table at the end)."
     )
