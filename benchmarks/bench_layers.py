@@ -106,6 +106,16 @@ def bench_group(name: str, group, repeats: int) -> dict:
     return row
 
 
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=7)
@@ -118,6 +128,10 @@ def main(argv=None) -> int:
         "torch_threads": torch.get_num_threads(),
         "cpu_count": os.cpu_count(),
         "torch": torch.__version__,
+        # the ratios move with the machine: the plain GEMMs speed up with the vector unit, the
+XX
+        "cpu": _cpu_model(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "rows": rows,
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
