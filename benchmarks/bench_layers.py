@@ -129,7 +129,8 @@ def main(argv=None) -> int:
         "cpu_count": os.cpu_count(),
         "torch": torch.__version__,
         # the ratios move with the machine: the plain GEMMs speed up with the vector unit, the
-XX
+        # equivariant layers' per-op overhead does not (same code, C2 training: 1.52 in one session,
+        # 1.78 in a later one)
         "cpu": _cpu_model(),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "rows": rows,
