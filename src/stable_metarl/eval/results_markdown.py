@@ -84,7 +84,14 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 lines.append(f"**Not beaten with non-overlapping CIs: {', '.join(comp['not_beaten'])}.**")
         for row in rows.values():
             if "readaptation" in row:
-                lines += ["", f"Re-adaptation after each task change ({row['label']}; mean over seeds):", ""]
+                lines += [
+                    "",
+                    f"Re-adaptation after each task change ({row['label']}; mean over seeds and tasks). A "
+                    "segment's score is 0 for standing still where the change found the agent and 1 for "
+                    "the oracle's straight path from there, so it differs from the episode scores above, "
+                    "whose 0 is standing still at the start:",
+                    "",
+                ]
                 lines += [
                     "| split | segment | score | median extra steps vs oracle | reached goal |",
                     "|---|---|---|---|---|",
