@@ -77,7 +77,7 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
         assert row["seeds"] == [0, 1]
     md = results_markdown(suite)
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
-    assert suite["coverage"]["envs"]["toy1d"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
+    assert suite["coverage"]["envs"]["toy1d"]["methods"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
     pilot = aggregate(results, plan=False)  # a pilot's few runs are no plan's part
     assert "coverage" not in pilot and "Plan:" not in results_markdown(pilot)
     report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
@@ -248,20 +248,22 @@ def test_coverage_counts_missing_seeds_and_estimates_their_cost_from_measured_ti
         "toy1d-multi": {"tigr": [80.0, 120.0]},
     }
     cov = coverage(walls, ["stable", "tigr", "abl_relabel_batch"])
-    toy1d, toy2d, multi = (cov["envs"][e] for e in ("toy1d", "toy2d", "toy1d-multi"))
-    assert toy1d["stable"] == {"done": 2, "planned": 5, "missing": 3, "per_seed_s": 105.0, "estimate": "measured"}
+    toy1d, toy2d, multi = (cov["envs"][e]["methods"] for e in ("toy1d", "toy2d", "toy1d-multi"))
+    assert cov["envs"]["toy1d"]["planned"] == 5
+    assert toy1d["stable"] == {"done": 2, "missing": 3, "per_seed_s": 105.0, "estimate": "measured"}
     assert toy2d["abl_relabel_batch"]["per_seed_s"] == pytest.approx(1000.0)  # its ratio on toy1d
     assert toy1d["tigr"]["per_seed_s"] == pytest.approx(105 * 0.75)  # ratio 150/200 measured on toy2d
     assert multi["stable"]["estimate"] == "median of the env's methods" and multi["stable"]["per_seed_s"] == 100.0
     assert toy2d["stable"]["missing"] == toy2d["tigr"]["missing"] == 0
-    nonstationary = cov["envs"]["toy1d-nonstationary"]
+    nonstationary = cov["envs"]["toy1d-nonstationary"]["methods"]
     assert all("per_seed_s" not in c for c in nonstationary.values())  # nothing ran there: unknown
-    assert cov["envs"]["cheetah-vel"]["stable"]["planned"] == 2
+    assert cov["envs"]["cheetah-vel"]["planned"] == 2
     assert cov["missing_unknown_cost"] == 15 + 3 * 2
     # toy1d: 3 stable, 5 tigr, 4 relabel; toy2d: 5 relabel; toy1d-multi: 5 stable, 3 tigr, 5 relabel
     expected = 3 * 105 + 5 * 78.75 + 4 * 525 + 5 * 1000 + (5 + 3 + 5) * 100
     assert cov["missing_s"] == pytest.approx(expected)
     assert cov["missing_runs"] == 12 + 5 + 13 + 15 + 6
+    assert cov["envs"]["toy1d"]["missing_runs"] == 12 and cov["envs"]["toy1d"]["missing_s"] == pytest.approx(2808.75)
     md = results_markdown({"total_wall_clock_s": 1.0, "envs": {}, "coverage": cov})
     assert "| toy1d | 2/5 | 0/5 | 1/5 | 12 | " in md and "| cheetah-vel | 0/2 | 0/2 | 0/2 | 6 | 0.0 h + unknown |" in md
     assert f"{cov['missing_s'] / 3600:.1f} h of one core" in md

@@ -33,11 +33,11 @@ def _ratio_to_stable(walls: dict[str, dict[str, list[float]]], method: str) -> f
 def coverage(walls: dict[str, dict[str, list[float]]], methods: list[str]) -> dict:
     """walls: env -> method -> the wall clock (s) of each finished seed.
 
-    Returns per env and method the seeds done and planned, the estimated seconds per missing seed
-    and where the estimate comes from, and the totals over the plan.
+    Returns per env the seeds planned, per method the seeds done and missing with the estimated
+    seconds per missing seed and where the estimate comes from, and the env's and the plan's totals.
     """
+    ratios = {m: _ratio_to_stable(walls, m) for m in methods}
     envs: dict[str, dict] = {}
-    missing_runs, missing_s, unknown = 0, 0.0, 0
     for env, planned in PLANNED_SEEDS.items():
         by_method = walls.get(env, {})
         stable_s = float(np.mean(by_method["stable"])) if by_method.get("stable") else None
@@ -46,22 +46,23 @@ def coverage(walls: dict[str, dict[str, list[float]]], methods: list[str]) -> di
         cells = {}
         for method in methods:
             done = len(by_method.get(method, []))
-            cell: dict = {"done": done, "planned": planned, "missing": max(0, planned - done)}
-            ratio = _ratio_to_stable(walls, method) if stable_s is not None else None
+            cell: dict = {"done": done, "missing": max(0, planned - done)}
             if done:
                 cell.update(per_seed_s=float(np.mean(by_method[method])), estimate="measured")
-            elif ratio is not None:
-                cell.update(per_seed_s=ratio * stable_s, estimate=f"{ratio:.2f} x STABLE's time")
+            elif stable_s is not None and ratios[method] is not None:
+                cell.update(per_seed_s=ratios[method] * stable_s, estimate=f"{ratios[method]:.2f} x STABLE's time")
             elif stable_s is not None:
                 cell.update(per_seed_s=stable_s, estimate="STABLE's time")
             elif env_median_s is not None:
                 cell.update(per_seed_s=env_median_s, estimate="median of the env's methods")
-            if cell["missing"]:
-                missing_runs += cell["missing"]
-                if "per_seed_s" in cell:
-                    missing_s += cell["missing"] * cell["per_seed_s"]
-                else:
-                    unknown += cell["missing"]
             cells[method] = cell
-        envs[env] = cells
-    return {"envs": envs, "missing_runs": missing_runs, "missing_s": missing_s, "missing_unknown_cost": unknown}
+        missing = [c for c in cells.values() if c["missing"]]
+        envs[env] = {
+            "planned": planned,
+            "methods": cells,
+            "missing_runs": sum(c["missing"] for c in missing),
+            "missing_s": sum(c["missing"] * c["per_seed_s"] for c in missing if "per_seed_s" in c),
+            "missing_unknown_cost": sum(c["missing"] for c in missing if "per_seed_s" not in c),
+        }
+    totals = {k: sum(e[k] for e in envs.values()) for k in ("missing_runs", "missing_s", "missing_unknown_cost")}
+    return {"envs": envs, **totals}

@@ -124,11 +124,11 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
 
 
 def _coverage_summary(cov: dict) -> str:
-    planned = sum(c["planned"] for cells in cov["envs"].values() for c in cells.values())
+    planned = sum(e["planned"] * len(e["methods"]) for e in cov["envs"].values())
     unknown = f" ({cov['missing_unknown_cost']} of them at an unknown cost)" if cov["missing_unknown_cost"] else ""
     by_count: dict[int, list[str]] = {}
-    for env, cells in cov["envs"].items():
-        by_count.setdefault(next(iter(cells.values()))["planned"], []).append(env)
+    for env, e in cov["envs"].items():
+        by_count.setdefault(e["planned"], []).append(env)
     seeds = "; ".join(f"{n} on {', '.join(envs)}" for n, envs in by_count.items())
     return (
         f"Plan: {planned - cov['missing_runs']} of {planned} runs done (seeds of every method: {seeds}). "
@@ -139,7 +139,7 @@ def _coverage_summary(cov: dict) -> str:
 
 
 def _coverage_table(cov: dict) -> list[str]:
-    methods = list(next(iter(cov["envs"].values())))
+    methods = list(next(iter(cov["envs"].values()))["methods"])
     lines = [
         "## Coverage of the plan",
         "",
@@ -151,11 +151,9 @@ def _coverage_table(cov: dict) -> list[str]:
         "| env | " + " | ".join(methods) + " | missing runs | about (one core) |",
         "|---" * (len(methods) + 3) + "|",
     ]
-    for env, cells in cov["envs"].items():
-        missing = [c for c in cells.values() if c["missing"]]
-        hours = sum(c["missing"] * c["per_seed_s"] for c in missing if "per_seed_s" in c) / 3600
-        cost = f"{hours:.1f} h" + (" + unknown" if any("per_seed_s" not in c for c in missing) else "")
-        row = " | ".join(f"{c['done']}/{c['planned']}" for c in cells.values())
-        lines.append(f"| {env} | {row} | {sum(c['missing'] for c in missing)} | {cost} |")
+    for env, e in cov["envs"].items():
+        cost = f"{e['missing_s'] / 3600:.1f} h" + (" + unknown" if e["missing_unknown_cost"] else "")
+        row = " | ".join(f"{c['done']}/{e['planned']}" for c in e["methods"].values())
+        lines.append(f"| {env} | {row} | {e['missing_runs']} | {cost} |")
     lines.append("")
     return lines

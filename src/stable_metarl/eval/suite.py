@@ -274,8 +274,8 @@ def aggregate(results_dir: Path, *, plan: bool = True) -> dict:
         r = json.loads(path.read_text())
         per.setdefault(r["env"], {}).setdefault(r["method"], []).append(r)
     out: dict = {"envs": {}, "total_wall_clock_s": 0.0}
-    walls = {env: {m: [r["wall_clock_s"] for r in rs] for m, rs in methods.items()} for env, methods in per.items()}
     if plan:
+        walls = {e: {m: [r["wall_clock_s"] for r in rs] for m, rs in ms.items()} for e, ms in per.items()}
         out["coverage"] = coverage(walls, list(METHODS))
     for env, methods in per.items():
         rows = {}
