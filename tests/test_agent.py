@@ -113,12 +113,15 @@ def test_decoder_equivariant(case):
     assert equivariance_error(dec, reps_in, [sp.state, sp.trivial], [s, a, c, z]) < 1e-10
 
 
-@pytest.mark.parametrize("mode", ["sample", "sample+confidence", "belief", "grid"])
+@pytest.mark.parametrize("mode", ["sample", "sample+confidence", "belief", "grid", "grid+smoothing"])
 @pytest.mark.parametrize("case", CASES)
 def test_task_representation_equivariant(case, mode):
     sp = spaces_for(case)
     confidence = mode.endswith("+confidence")
-    tr = TaskRepresentation(sp, mode.split("+")[0], grid_resolution=6, grid_range=3.0, confidence=confidence)
+    smoothing = 1.0 if mode.endswith("+smoothing") else 0.0
+    tr = TaskRepresentation(
+        sp, mode.split("+")[0], grid_resolution=6, grid_range=3.0, grid_smoothing=smoothing, confidence=confidence
+    )
     if confidence:
         assert tr.dim == sp.num_channels + 2 * sp.latent.dim + 1
     B, C, K, n = 5, sp.num_channels, sp.num_clusters, sp.latent.dim
@@ -138,6 +141,29 @@ def test_task_representation_equivariant(case, mode):
     reps = posterior_reps(sp)
     err = equivariance_error(fn, [*reps, sp.clusters.copies(C), sp.latent], [tr.rep], [probs, means, var, gumbel, eps])
     assert err < 1e-10
+
+
+def test_smoothed_grid_tracks_a_sharp_posterior_between_grid_points():
+    """A near-delta posterior between grid points: raw rasterising gives (at best) the nearest
+    bin, the smoothed grid an encoding whose centre of mass moves with the mean; neither NaN."""
+    sp = spaces_for("toy1d-C2")
+    from stable_metarl.inference import Posterior
+
+    C, K, n = sp.num_channels, sp.num_clusters, sp.latent.dim
+    means = torch.tensor([0.5, 0.7, 0.9, 1.1]).reshape(4, 1, 1, 1).expand(4, C, K, n)  # between points
+    probs = torch.zeros(4, C, K)
+    probs[:, 0, 0] = 1.0
+    post = Posterior(probs, means.contiguous(), torch.full((4, C, K, n), 1e-8))
+    centres = {}
+    for smoothing in (0.0, 1.0):
+        tr = TaskRepresentation(sp, "grid", grid_resolution=16, grid_range=6.0, grid_smoothing=smoothing)
+        enc = tr(post)
+        assert torch.isfinite(enc).all() and torch.allclose(enc.sum(-1), torch.ones(4))
+        points = tr.grid[:, 0].repeat(C)
+        centres[smoothing] = (enc * points).sum(-1)
+    assert len(set(centres[0.0].round(decimals=4).tolist())) <= 2  # at most two bins for four means
+    assert torch.allclose(centres[1.0], means[:, 0, 0, 0], atol=0.05)  # the smoothed centre is the mean
+    assert (centres[1.0].diff() > 0.15).all()
 
 
 @pytest.mark.parametrize("case", CASES)

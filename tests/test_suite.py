@@ -20,6 +20,7 @@ from stable_metarl.eval.suite import (
     METHODS,
     adopt_run,
     aggregate,
+    config_differences,
     declared_group_order,
     job_config,
     ood_comparison,
@@ -127,6 +128,18 @@ def test_a_result_or_run_made_with_another_config_is_refused(tmp_path):
     train(job_config("toy1d", "stable", 1, tiny), runs / "toy1d" / "stable" / "seed1", progress=False)
     with pytest.raises(ValueError, match="run .*seed1 was made with another config.*sac.hidden"):
         run_suite(["toy1d"], ["stable"], [1], overrides={**tiny, "sac.hidden": 32}, **kw)
+
+
+def test_a_grid_key_counts_only_for_runs_whose_policy_reads_the_grid():
+    """Old results lack train.grid_smoothing (read back as 0.0, CHANGED_DEFAULTS); that makes a
+    grid run stale and leaves every other policy input's results valid."""
+    old = {**TINY, "train.grid_smoothing": 0.0}
+    for method, differs in (("stable", False), ("abl_belief", False), ("abl_grid", True)):
+        have, want = job_config("toy1d", method, 0, old), job_config("toy1d", method, 0, TINY)
+        assert ("train.grid_smoothing" in config_differences(have, want)) is differs, method
+    # a change of the policy input itself is always a difference, with the grid's keys
+    differ = config_differences(job_config("toy1d", "stable", 0, old), job_config("toy1d", "abl_grid", 0, TINY))
+    assert {"train.policy_input", "train.grid_smoothing"} <= set(differ)
 
 
 def test_bad_suite_names_fail_before_training(tmp_path):

@@ -83,6 +83,8 @@ def test_bad_config_gives_one_line_error(capsys):
         apply_overrides(ExperimentConfig(), {"sac.hidden": "wide"})
     with pytest.raises(ConfigError, match=r"train.relabel='sometimes': expected one of"):
         apply_overrides(ExperimentConfig(), {"train.relabel": "sometimes"}).validate()
+    with pytest.raises(ConfigError, match=r"train.grid_smoothing=-1.0: expected a value >= 0"):
+        apply_overrides(ExperimentConfig(), {"train.grid_smoothing": -1.0}).validate()
     with pytest.raises(ConfigError, match="symmetry_breaking"):
         Experiment(tiny_cfg(**{"train.policy_input": "belief"}))
     assert main(["train", "--preset", "toy1d", "sac.gamma=2"]) == 2

@@ -148,6 +148,10 @@ class TrainConfig:
     oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
     grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis
+    #: policy_input="grid": std, in grid spacings, of the Gaussian each mixture component is
+    #: smoothed with before it is rasterised (0: the raw density, as the reference code; its sharp
+    #: posteriors then rasterise to one bin, which is what made the Toy1D grid ablation fail)
+    grid_smoothing: float = 1.0
     symmetry_breaking: str = "latent_sample"  #: "latent_sample" | "stochastic_first_action" | "none"
     buffer_episodes: int = 2000  #: replay capacity in episodes
     eval_interval: int = 2  #: evaluate every this many epochs (a key parameter of the report)
@@ -233,6 +237,7 @@ class ExperimentConfig:
             "train.encoder_epochs": self.train.encoder_epochs,
             "train.initial_recon_steps": self.train.initial_recon_steps,
             "train.start_range": self.train.start_range,
+            "train.grid_smoothing": self.train.grid_smoothing,
         }.items():
             if value < 0:
                 raise ConfigError(f"{key}={value!r}: expected a value >= 0")
@@ -314,7 +319,7 @@ def load_preset(name_or_path: str) -> ExperimentConfig:
 
 #: keys whose default changed after run directories were written: a saved config without the key
 #: was trained with the old value, so resuming or evaluating it must keep that value
-CHANGED_DEFAULTS = {"train.sample_confidence": False}
+CHANGED_DEFAULTS = {"train.sample_confidence": False, "train.grid_smoothing": 0.0}
 
 
 def config_from_dict(data: dict) -> ExperimentConfig:

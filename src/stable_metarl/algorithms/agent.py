@@ -60,6 +60,7 @@ class StableAgent(nn.Module):
             cfg.train.policy_input,
             grid_resolution=cfg.train.grid_resolution,
             grid_range=cfg.train.grid_range,
+            grid_smoothing=cfg.train.grid_smoothing,
             confidence=cfg.train.sample_confidence,
         )
         sac_spaces, encoding = self.spaces, self.task_rep.rep

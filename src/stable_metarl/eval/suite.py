@@ -87,10 +87,20 @@ def result_path(results_dir: Path, env: str, method: str, seed: int) -> Path:
 _NOT_RESULT_KEYS = {"train.threads", "train.checkpoint_interval"}
 
 
+#: keys read only by one policy input: a run with another cannot differ by them (so adding one,
+#: such as train.grid_smoothing, leaves every other method's results valid)
+_POLICY_INPUT_KEYS = {"grid": {"train.grid_resolution", "train.grid_range", "train.grid_smoothing"}}
+
+
+def _unread_keys(cfg: ExperimentConfig) -> set[str]:
+    return set().union(*(keys for mode, keys in _POLICY_INPUT_KEYS.items() if cfg.train.policy_input != mode))
+
+
 def config_differences(have: ExperimentConfig, want: ExperimentConfig) -> dict:
-    """{dotted key: (have, want)} for every config value that differs."""
+    """{dotted key: (have, want)} for every config value that differs and that the run reads."""
     h, w = flatten(have.to_dict()), flatten(want.to_dict())
-    return {k: (h.get(k), v) for k, v in w.items() if k not in _NOT_RESULT_KEYS and h.get(k) != v}
+    skip = _NOT_RESULT_KEYS | (_unread_keys(want) if have.train.policy_input == want.train.policy_input else set())
+    return {k: (h.get(k), v) for k, v in w.items() if k not in skip and h.get(k) != v}
 
 
 def check_stale(what: str, have: ExperimentConfig, cfg: ExperimentConfig) -> None:

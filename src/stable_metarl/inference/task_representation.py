@@ -23,6 +23,7 @@ class TaskRepresentation:
         *,
         grid_resolution: int = 16,
         grid_range: float = 6.0,
+        grid_smoothing: float = 0.0,
         oracle_scale: float = 0.2,
         confidence: bool = False,
     ) -> None:
@@ -49,6 +50,13 @@ class TaskRepresentation:
             n = spaces.latent.dim
             axis = np.linspace(-grid_range, grid_range, grid_resolution)  # symmetric about 0
             self.grid = torch.tensor(list(itertools.product(axis, repeat=n)), dtype=torch.float32)  # (M, n)
+            # A sharp posterior (std 0.005-0.25 in Toy1D runs) between points 0.8 apart rasterises
+            # to a near one-hot bin, or to nothing at all once every point's density underflows:
+            # the policy then reads the goal in steps of a whole bin. Convolving each component
+            # with a Gaussian of std ``grid_smoothing`` spacings makes the encoding move smoothly
+            # with the mean (a scalar variance commutes with J: still equivariant).
+            spacing = 2 * grid_range / max(grid_resolution - 1, 1)
+            self.kernel_var = (grid_smoothing * spacing) ** 2
             self.rep = self._grid_rep(spaces, self.grid.double().numpy()).copies(C)
 
     @staticmethod
@@ -115,7 +123,8 @@ class TaskRepresentation:
             return torch.cat([post.probs.reshape(B, -1), post.means.reshape(B, -1), post.vars.reshape(B, -1)], dim=-1)
         grid = self.grid.to(post.means)  # (M, n)
         diff = grid[None, None, None] - post.means[:, :, :, None]  # (B, C, K, M, n)
-        log_n = -0.5 * (diff**2 / post.vars[:, :, :, None] + torch.log(2 * torch.pi * post.vars[:, :, :, None])).sum(-1)
-        density = (post.probs[..., None] * log_n.exp()).sum(2)  # (B, C, M)
-        density = density / density.sum((-1, -2), keepdim=True).clamp_min(1e-12)
-        return density.reshape(B, -1)
+        var = post.vars[:, :, :, None] + self.kernel_var
+        log_n = -0.5 * (diff**2 / var + torch.log(2 * torch.pi * var)).sum(-1)  # (B, C, K, M)
+        # in log space, normalised over (C, M) jointly: no point's density underflows to 0 / 0
+        log_density = torch.logsumexp(torch.log(post.probs.clamp_min(1e-30))[..., None] + log_n, dim=2)
+        return torch.softmax(log_density.reshape(B, -1), dim=-1)
