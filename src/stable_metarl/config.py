@@ -39,6 +39,8 @@ class EncoderConfig:
     #: context="episode": ELBO samples per sampled episode (one GRU pass serves them all)
     times_per_episode: int = 16
     hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
+    #: equivariant ReLU layers (``hidden`` wide) applied to each transition before the GRU; 0: none
+    input_layers: int = 0
     state_input_scale: float = 0.1  #: states are multiplied by this before the GRU
     reward_input_scale: float = 0.1  #: rewards are multiplied by this before the GRU
     #: the reward change r_t - r_{t-1} (an input of the GRU) is multiplied by this; 0 removes it
@@ -238,6 +240,7 @@ class ExperimentConfig:
             "train.initial_recon_steps": self.train.initial_recon_steps,
             "train.start_range": self.train.start_range,
             "train.grid_smoothing": self.train.grid_smoothing,
+            "encoder.input_layers": self.encoder.input_layers,
         }.items():
             if value < 0:
                 raise ConfigError(f"{key}={value!r}: expected a value >= 0")

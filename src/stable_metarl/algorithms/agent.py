@@ -45,6 +45,7 @@ class StableAgent(nn.Module):
             reward_scale=enc.reward_input_scale,
             reward_change_scale=enc.reward_change_scale,
             tie_orbits=enc.tie_orbits,
+            input_layers=enc.input_layers,
         )
         self.prior = SymmetricPrior(
             self.spaces, sigma=enc.prior_sigma, grid_range=enc.prior_range, learn=enc.learn_prior

@@ -9,7 +9,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from stable_metarl.inference.spaces import AgentSpaces
-from stable_metarl.nn import EquivariantGRU, EquivariantLinear, regular_hidden
+from stable_metarl.nn import EquivariantGRU, EquivariantLinear, EquivariantMLP, regular_hidden
 
 MIN_VARIANCE = 1e-6
 
@@ -51,6 +51,7 @@ class MixtureEncoder(nn.Module):
         reward_scale: float = 1.0,
         reward_change_scale: float = 1.0,
         tie_orbits: bool = False,
+        input_layers: int = 0,
     ) -> None:
         super().__init__()
         self.spaces = spaces
@@ -70,8 +71,18 @@ class MixtureEncoder(nn.Module):
             ]
         )
         self.register_buffer("input_scale", scale, persistent=False)
+        self.mask_index = 2 * d + a + 1
         h_rep = regular_hidden(spaces.group, hidden)
-        self.gru = EquivariantGRU(spaces.transition, h_rep)
+        # Optional ReLU layers on each transition before the GRU. Reading the task's side from a
+        # transition takes products of sign-carrying inputs with invariant ones (sign(x) |r|),
+        # which a plain GRU learns quickly when train goals lie on one side and slowly on the
+        # symmetric problem an equivariant GRU faces (benchmarks/regression_probe.py).
+        self.features = None
+        gru_in = spaces.transition
+        if input_layers > 0:
+            self.features = nn.Sequential(EquivariantMLP(gru_in, [h_rep] * (input_layers - 1), h_rep), nn.ReLU())
+            gru_in = h_rep
+        self.gru = EquivariantGRU(gru_in, h_rep)
         C, O = spaces.num_channels, spaces.num_orbits
         # logits: C copies of P (channel invariant, cluster permuted)
         self.logits = EquivariantLinear(h_rep, spaces.clusters.copies(C))
@@ -116,14 +127,22 @@ class MixtureEncoder(nn.Module):
         variances = F.softplus(self.raw_vars(h)).reshape(*lead, C, K, n) + MIN_VARIANCE
         return Posterior(probs, means, variances)
 
+    def gru_input(self, transitions: torch.Tensor) -> torch.Tensor:
+        """Transitions (..., D_tr) -> what the GRU reads: scaled, then through the input layers."""
+        x = transitions * self.input_scale
+        if self.features is None:
+            return x
+        mask = transitions[..., self.mask_index, None]  # a padded step stays a zero input
+        return self.features(x) * mask
+
     def forward(self, window: torch.Tensor) -> Posterior:
         """A context window (B, T, D_tr) -> the posterior after it."""
-        _, h = self.gru(window * self.input_scale)
+        _, h = self.gru(self.gru_input(window))
         return self.heads(h)
 
     def step(self, transition: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
         """One transition (B, D_tr) folded into the GRU state (B, H): whole-episode context."""
-        return self.gru((transition * self.input_scale)[:, None], h)[1]
+        return self.gru(self.gru_input(transition)[:, None], h)[1]
 
     def states_at(self, sequences: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
         """GRU states after the first ``times`` transitions of each sequence.
@@ -131,6 +150,6 @@ class MixtureEncoder(nn.Module):
         sequences (N, L, D_tr), times (N, M) with 0 <= times <= L -> states (N, M, H); the state
         after 0 transitions (the empty context) is the zero initial state.
         """
-        out, _ = self.gru(sequences * self.input_scale)
+        out, _ = self.gru(self.gru_input(sequences))
         out = torch.cat([torch.zeros_like(out[:, :1]), out], dim=1)  # out[:, t] = after t transitions
         return torch.gather(out, 1, times[..., None].expand(*times.shape, out.shape[-1]))
