@@ -66,8 +66,10 @@ def main(argv=None) -> int:
             overrides=overrides,
             shard=(k, n),
         )
-    # the plan's coverage belongs to the suite's own results, not to a pilot's folder
-    suite = aggregate(args.results, plan=args.results.resolve() == (HERE / "results" / "suite").resolve())
+    # the plan's coverage and the staleness check belong to the suite's own results; a pilot's
+    # folder is a record of runs, some of them made with configs the suite no longer runs
+    own = args.results.resolve() == (HERE / "results" / "suite").resolve()
+    suite = aggregate(args.results, plan=own, drop_stale=own)
     atomic_write_text(args.markdown, results_markdown(suite))
     print(f"wrote {args.results.parent / 'suite.json'} and {args.markdown}")
     if args.figures is not None:

@@ -81,6 +81,18 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     assert suite["coverage"]["envs"]["toy1d"]["methods"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
     pilot = aggregate(results, plan=False)  # a pilot's few runs are no plan's part
     assert "coverage" not in pilot and "Plan:" not in results_markdown(pilot)
+    assert suite["stale"] == []
+    # a result whose config is no longer its job's (a preset or default changed since) is left out
+    path = results / "toy1d" / "pearl" / "seed1.json"
+    edited = json.loads(path.read_text())
+    edited["config"]["sac"]["gamma"] = 0.5
+    path.write_text(json.dumps(edited))
+    suite = aggregate(results)
+    gamma_now = job_config("toy1d", "pearl", 1, TINY).sac.gamma
+    assert suite["stale"] == [{"result": "toy1d/pearl/seed1.json", "differences": {"sac.gamma": [0.5, gamma_now]}}]
+    assert suite["envs"]["toy1d"]["methods"]["pearl"]["seeds"] == [0]
+    assert "1 stale results are left out" in results_markdown(suite)
+    assert aggregate(results, plan=False, drop_stale=False)["envs"]["toy1d"]["methods"]["pearl"]["seeds"] == [0, 1]
     report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
     assert "| toy1d | STABLE | 0 |" in report and "| toy1d | PEARL | 1 |" in report
 

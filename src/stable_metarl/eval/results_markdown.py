@@ -36,6 +36,18 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
     ]
     if "coverage" in suite:
         lines += [_coverage_summary(suite["coverage"]), ""]
+    if suite.get("stale"):
+        lines += [
+            f"**{len(suite['stale'])} stale results are left out of every table:** their config differs "
+            "from the one their job runs with now (result's value, job's value). Move them away and "
+            "rerun the jobs.",
+            "",
+            *(
+                f"- `{s['result']}`: " + ", ".join(f"`{k}` {h!r} → {w!r}" for k, (h, w) in s["differences"].items())
+                for s in suite["stale"]
+            ),  # fmt: skip
+            "",
+        ]
     for env, block in suite["envs"].items():
         rows = block["methods"]
         measure = "return" if any(r["test"].get("measure") == "return" for r in rows.values()) else "score"

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from stable_metarl.config import (
     ExperimentConfig,
@@ -275,15 +276,22 @@ def split_aggregate(results: list[dict], key: str) -> dict:
     return agg
 
 
-def aggregate(results_dir: Path, *, plan: bool = True) -> dict:
+def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) -> dict:
     """suite.json: per env and method (PEARL's own protocol as its own row), and with ``plan``
-    the coverage of the suite's plan (off for pilots, a few runs that are no plan's part)."""
+    the coverage of the suite's plan (off for pilots, a few runs that are no plan's part).
+    ``drop_stale`` leaves out (and lists) results whose config is not their job's today; off
+    for pilots' folders, which keep runs of older configs on purpose."""
     results_dir = Path(results_dir)
     per: dict[str, dict[str, list[dict]]] = {}
+    stale = []
     for path in sorted(results_dir.glob("*/*/seed*.json")):
         r = json.loads(path.read_text())
+        differ = result_staleness(r) if drop_stale else {}
+        if differ:  # left out of every table: a changed preset or default never mixes in
+            stale.append({"result": str(path.relative_to(results_dir)), "differences": differ})
+            continue
         per.setdefault(r["env"], {}).setdefault(r["method"], []).append(r)
-    out: dict = {"envs": {}, "total_wall_clock_s": 0.0}
+    out: dict = {"envs": {}, "total_wall_clock_s": 0.0, "stale": stale}
     if plan:
         walls = {e: {m: [r["wall_clock_s"] for r in rs] for m, rs in ms.items()} for e, ms in per.items()}
         out["coverage"] = coverage(walls, list(METHODS))
@@ -317,6 +325,17 @@ def aggregate(results_dir: Path, *, plan: bool = True) -> dict:
         }
     atomic_write_text(results_dir.parent / "suite.json", json.dumps(out, indent=2))
     return out
+
+
+def result_staleness(result: dict) -> dict:
+    """{key: [result's value, job's value now]} where a result's config differs from the config
+    its job would run with today (its preset, method and overrides); {} for a result that
+    predates results keeping their config (unchecked, as run_suite does)."""
+    if "config" not in result:
+        return {}
+    overrides = {k: yaml.safe_load(v) for k, v in result.get("overrides", {}).items()}
+    want = job_config(result["env"], result["method"], result["seed"], overrides)
+    return {k: [h, w] for k, (h, w) in config_differences(config_from_dict(result["config"]), want).items()}
 
 
 def declared_group_order(env_name: str) -> int:
