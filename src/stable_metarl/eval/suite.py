@@ -235,7 +235,12 @@ def run_suite(
             continue
         log(f"run  {e}/{m}/seed{s}")
         r = run_job(e, m, s, results_dir=results_dir, runs_dir=runs_dir, overrides=overrides)
-        log(f"done {e}/{m}/seed{s}: test {r['test']['final']:.3f}  OOD {r['ood']['final']:.3f}")
+        # the IQM too: one task whose oracle barely beats standing still can swing the mean by 40
+        t, o = r["test"], r["ood"]
+        log(
+            f"done {e}/{m}/seed{s}: test {t['final']:.3f} (IQM {iqm(t['task_scores']):.3f})  "
+            f"OOD {o['final']:.3f} (IQM {iqm(o['task_scores']):.3f})"
+        )
         done.append(r)
     return done
 
