@@ -142,13 +142,21 @@ def test_a_result_or_run_made_with_another_config_is_refused(tmp_path):
         run_suite(["toy1d"], ["stable"], [1], overrides={**tiny, "sac.hidden": 32}, **kw)
 
 
-def test_a_grid_key_counts_only_for_runs_whose_policy_reads_the_grid():
+def test_a_key_counts_only_for_the_runs_that_read_it():
     """Old results lack train.grid_smoothing (read back as 0.0, CHANGED_DEFAULTS); that makes a
-    grid run stale and leaves every other policy input's results valid."""
+    grid run stale and leaves every other policy input's results valid. PEARL reads none of the
+    STABLE encoder's keys but its input scales."""
     old = {**TINY, "train.grid_smoothing": 0.0}
     for method, differs in (("stable", False), ("abl_belief", False), ("abl_grid", True)):
         have, want = job_config("toy1d", method, 0, old), job_config("toy1d", method, 0, TINY)
         assert ("train.grid_smoothing" in config_differences(have, want)) is differs, method
+    # PEARL has its own encoder: a change to STABLE's leaves its results valid, its input scales do not
+    for key, value, differs in (("encoder.input_layers", 2, False), ("encoder.state_input_scale", 0.5, True)):
+        have, want = job_config("toy1d", "pearl", 0, TINY), job_config("toy1d", "pearl", 0, {**TINY, key: value})
+        assert (key in config_differences(have, want)) is differs, key
+        assert key in config_differences(
+            job_config("toy1d", "stable", 0, TINY), job_config("toy1d", "stable", 0, {**TINY, key: value})
+        )
     # a change of the policy input itself is always a difference, with the grid's keys
     differ = config_differences(job_config("toy1d", "stable", 0, old), job_config("toy1d", "abl_grid", 0, TINY))
     assert {"train.policy_input", "train.grid_smoothing"} <= set(differ)

@@ -93,14 +93,22 @@ _NOT_RESULT_KEYS = {"train.threads", "train.checkpoint_interval"}
 _POLICY_INPUT_KEYS = {"grid": {"train.grid_resolution", "train.grid_range", "train.grid_smoothing"}}
 
 
+#: the STABLE encoder's keys that PEARL's own encoder reads (algorithms/pearl.py); it reads no other
+_PEARL_READS = {"encoder.state_input_scale", "encoder.reward_input_scale"}
+
+
 def _unread_keys(cfg: ExperimentConfig) -> set[str]:
-    return set().union(*(keys for mode, keys in _POLICY_INPUT_KEYS.items() if cfg.train.policy_input != mode))
+    unread = set().union(*(keys for mode, keys in _POLICY_INPUT_KEYS.items() if cfg.train.policy_input != mode))
+    if cfg.train.algorithm == "pearl":  # a changed STABLE encoder leaves PEARL's results valid
+        unread |= {k for k in flatten(cfg.to_dict()) if k.startswith("encoder.")} - _PEARL_READS
+    return unread
 
 
 def config_differences(have: ExperimentConfig, want: ExperimentConfig) -> dict:
     """{dotted key: (have, want)} for every config value that differs and that the run reads."""
     h, w = flatten(have.to_dict()), flatten(want.to_dict())
-    skip = _NOT_RESULT_KEYS | (_unread_keys(want) if have.train.policy_input == want.train.policy_input else set())
+    same_kind = (have.train.policy_input, have.train.algorithm) == (want.train.policy_input, want.train.algorithm)
+    skip = _NOT_RESULT_KEYS | (_unread_keys(want) if same_kind else set())
     return {k: (h.get(k), v) for k, v in w.items() if k not in skip and h.get(k) != v}
 
 
