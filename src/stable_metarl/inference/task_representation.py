@@ -50,7 +50,7 @@ class TaskRepresentation:
             n = spaces.latent.dim
             axis = np.linspace(-grid_range, grid_range, grid_resolution)  # symmetric about 0
             self.grid = torch.tensor(list(itertools.product(axis, repeat=n)), dtype=torch.float32)  # (M, n)
-            # A sharp posterior (std 0.005-0.25 in Toy1D runs) between points 0.8 apart rasterises
+            # A sharp posterior (std 0.005-0.36 in a Toy1D run) between points 0.8 apart rasterises
             # to a near one-hot bin, or to nothing at all once every point's density underflows:
             # the policy then reads the goal in steps of a whole bin. Convolving each component
             # with a Gaussian of std ``grid_smoothing`` spacings makes the encoding move smoothly
