@@ -28,6 +28,7 @@ import torch
 
 from stable_metarl.algorithms.stable import Experiment
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
+from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.inference.spaces import build_spaces
 from stable_metarl.nn import EquivariantLinear
 from stable_metarl.utils.io import atomic_write_text
@@ -40,8 +41,8 @@ def active_targets(exp: Experiment, rows: torch.Tensor, times: torch.Tensor) -> 
     out = []
     for r, ts in zip(rows.tolist(), times.tolist(), strict=True):
         task = exp.train_tasks[int(exp.replay.task_id[r])]
-        segments = exp.replay.segment[r, ts].tolist()
-        out.append([getattr(task, "tasks", [task] * (max(segments) + 1))[s].target for s in segments])
+        schedule = task.tasks if isinstance(task, TaskSchedule) else (task,)  # stationary: one segment
+        out.append([schedule[s].target for s in exp.replay.segment[r, ts].tolist()])
     return torch.tensor(np.array(out), dtype=torch.float32) * TARGET_SCALE
 
 
@@ -62,8 +63,10 @@ def mirror_matrices(exp: Experiment) -> tuple[torch.Tensor, torch.Tensor]:
 def probe(preset: str, overrides: dict, name: str, steps: int, every: int, seed: int) -> list[float]:
     group = "declared" if name == "declared" else "trivial"
     cfg = apply_overrides(load_preset(preset), {**overrides, "env.group": group, "train.seed": seed})
+    if cfg.train.initial_epochs < 2:  # the last warm-up epoch already trains the encoder
+        raise ValueError(f"train.initial_epochs={cfg.train.initial_epochs}: the probe needs >= 2 warm-up epochs")
     exp = Experiment(cfg)
-    for _ in range(max(cfg.train.initial_epochs - 1, 1)):  # warm-up collection: no training yet
+    for _ in range(cfg.train.initial_epochs - 1):  # warm-up collection only: nothing trained yet
         exp.run_epoch()
     mirror = mirror_matrices(exp) if name == "trivial-mirrored" else None
     encoder, replay = exp.agent.encoder, exp.replay

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from stable_metarl.config import (
     ExperimentConfig,
@@ -24,6 +23,7 @@ from stable_metarl.config import (
     flatten,
     load_preset,
     load_run_config,
+    parse_overrides,
 )
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.coverage import coverage
@@ -346,7 +346,7 @@ def result_staleness(result: dict) -> dict:
     predates results keeping their config (unchecked, as run_suite does)."""
     if "config" not in result:
         return {}
-    overrides = {k: yaml.safe_load(v) for k, v in result.get("overrides", {}).items()}
+    overrides = parse_overrides([f"{k}={v}" for k, v in result.get("overrides", {}).items()])
     want = job_config(result["env"], result["method"], result["seed"], overrides)
     return {k: [h, w] for k, (h, w) in config_differences(config_from_dict(result["config"]), want).items()}
 
