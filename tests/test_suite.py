@@ -14,7 +14,7 @@ from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.coverage import coverage
 from stable_metarl.eval.metrics import stability
-from stable_metarl.eval.readaptation import segment_readaptation
+from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.eval.results_markdown import results_markdown
 from stable_metarl.eval.suite import (
     METHODS,
@@ -240,6 +240,34 @@ def test_readaptation_scores_and_extra_steps_on_a_known_trajectory():
     assert seg1["start"] == 20 and seg1["extra_steps"] == 5
     assert 0.0 < seg1["score"] < 1.0
     assert H == next_obs.shape[1]
+
+
+def test_readaptation_median_counts_a_segment_never_completed_as_late():
+    """An agent that completes 2 of 5 segments on time is not as quick as the oracle; 3 of 5
+    completed makes the median the third-fastest completion."""
+    seg = lambda agent: {"score": 0.0, "steps_to_goal": agent, "oracle_steps_to_goal": 4}  # noqa: E731
+    two = [[seg(4)], [seg(4)], [seg(None)], [seg(None)], [seg(None)]]
+    (row,) = summarize_readaptation(two)
+    assert row["median_extra_steps"] is None and row["reached"] == pytest.approx(0.4)
+    assert row["episodes"] == 5
+    three = [[seg(4)], [seg(6)], [seg(14)], [seg(None)], [seg(None)]]
+    assert summarize_readaptation(three)[0]["median_extra_steps"] == 10.0
+    # what a result file keeps is enough to summarise again
+    assert summarize_readaptation(compact_records(three)) == summarize_readaptation(three)
+
+
+def test_nonstationary_results_keep_episodes_and_pool_them_over_seeds(tmp_path):
+    results, runs = tmp_path / "results" / "suite", tmp_path / "runs"
+    run_suite(["toy1d-nonstationary"], ["stable"], [0, 1], results_dir=results, runs_dir=runs, overrides=TINY)
+    r = json.loads((results / "toy1d-nonstationary" / "stable" / "seed0.json").read_text())
+    eps = r["readaptation_episodes"]["test"]
+    assert len(eps) == TINY["env.num_test_tasks"] and r["readaptation"]["test"] == summarize_readaptation(eps)
+    suite = aggregate(results, plan=False)
+    pooled = suite["envs"]["toy1d-nonstationary"]["methods"]["stable"]["readaptation_pooled"]["test"]
+    assert pooled[0]["episodes"] == 2 * TINY["env.num_test_tasks"]
+    md = results_markdown(suite)
+    assert "| median extra steps vs straight path | reached goal | segments |" in md
+    assert f"| test | 0 | {pooled[0]['score']:.3f} |" in md
 
 
 def test_channel_probabilities_measure_separation():

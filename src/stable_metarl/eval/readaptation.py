@@ -52,18 +52,37 @@ def segment_readaptation(rollout, schedules, step_size: float, tol: float = 1.0)
 
 
 def summarize_readaptation(per_episode: list[list[dict]]) -> list[dict]:
-    """Per segment index: mean score, median extra steps, and the share of episodes that reached the goal."""
+    """Per segment index: mean score, median extra steps, and the share of episodes that reached the goal.
+
+    The median runs over every segment the oracle completes, counting one the agent never
+    completes as infinitely late: a median over only the reached segments would call an agent
+    that reaches 40 % of its goals (those that lay next to it) as quick as the oracle. It is
+    None when at least half the segments were never completed.
+    """
     n_seg = max(len(r) for r in per_episode)
     rows = []
     for k in range(n_seg):
         segs = [r[k] for r in per_episode if len(r) > k]
-        extra = [s["extra_steps"] for s in segs if s["extra_steps"] is not None]
+        extra = [
+            np.inf if s["steps_to_goal"] is None else s["steps_to_goal"] - s["oracle_steps_to_goal"]
+            for s in segs
+            if s["oracle_steps_to_goal"] is not None
+        ]
+        median = float(np.median(extra)) if extra else np.inf
         rows.append(
             {
                 "segment": k,
                 "score": float(np.mean([s["score"] for s in segs])),
-                "median_extra_steps": float(np.median(extra)) if extra else None,
+                "median_extra_steps": median if np.isfinite(median) else None,
                 "reached": float(np.mean([s["steps_to_goal"] is not None for s in segs])),
+                "episodes": len(segs),
             }
         )
     return rows
+
+
+def compact_records(per_episode: list[list[dict]]) -> list[list[dict]]:
+    """The fields a summary reads, per episode and segment: what a result file keeps, so that
+    summaries over several seeds pool episodes rather than take medians of medians."""
+    keep = ("score", "steps_to_goal", "oracle_steps_to_goal")
+    return [[{k: seg[k] for k in keep} for seg in episode] for episode in per_episode]

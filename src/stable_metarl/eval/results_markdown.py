@@ -94,29 +94,44 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
             lines.append(f"OOD: STABLE's CI lies above those of: {beaten}.")
             if comp["not_beaten"]:
                 lines.append(f"**Not beaten with non-overlapping CIs: {', '.join(comp['not_beaten'])}.**")
+        if any("readaptation" in row for row in rows.values()):
+            lines += [
+                "",
+                "Re-adaptation after each task change, every seed's test or OOD episodes together. A "
+                "segment's score is 0 for standing still where the change found the agent and 1 for a "
+                "straight path at full speed from there (what an agent told of the change would do), so "
+                "it differs from the episode scores above, whose 0 is standing still at the start. Extra "
+                "steps: the median over all segments of the steps to within 1 of the new goal minus the "
+                "straight path's, a segment never completed counting as infinitely late (so 'never' when "
+                "half or more were not).",
+            ]
         for row in rows.values():
             if "readaptation" in row:
+                lines += ["", f"Re-adaptation: {row['label']}", ""]
                 lines += [
-                    "",
-                    f"Re-adaptation after each task change ({row['label']}; mean over seeds and tasks). A "
-                    "segment's score is 0 for standing still where the change found the agent and 1 for "
-                    "the oracle's straight path from there, so it differs from the episode scores above, "
-                    "whose 0 is standing still at the start:",
-                    "",
+                    "| split | segment | score | median extra steps vs straight path | reached goal | segments |",
+                    "|---|---|---|---|---|---|",
                 ]
-                lines += [
-                    "| split | segment | score | median extra steps vs oracle | reached goal |",
-                    "|---|---|---|---|---|",
-                ]
+                pooled = row.get("readaptation_pooled")
                 for split in ("test", "ood"):
-                    per_seed = [v[split] for v in row["readaptation"].values()]
-                    for k in range(len(per_seed[0])):
-                        segs = [p[k] for p in per_seed if len(p) > k]
-                        extra = [s["median_extra_steps"] for s in segs if s["median_extra_steps"] is not None]
-                        ex = f"{np.median(extra):.0f}" if extra else "never reached"
+                    if pooled is not None:
+                        segs = pooled[split]
+                    else:  # results written before episodes were kept: no pooled median to give
+                        per_seed = [v[split] for v in row["readaptation"].values()]
+                        segs = [
+                            {
+                                "score": np.mean([p[k]["score"] for p in per_seed]),
+                                "reached": np.mean([p[k]["reached"] for p in per_seed]),
+                                "median_extra_steps": "n/a",
+                                "episodes": "?",
+                            }
+                            for k in range(len(per_seed[0]))
+                        ]
+                    for k, seg in enumerate(segs):
+                        ex = seg["median_extra_steps"]
+                        ex = "never" if ex is None else ex if isinstance(ex, str) else f"{ex:.0f}"
                         lines.append(
-                            f"| {split} | {k} | {np.mean([s['score'] for s in segs]):.3f} | {ex} | "
-                            f"{np.mean([s['reached'] for s in segs]):.2f} |"
+                            f"| {split} | {k} | {seg['score']:.3f} | {ex} | {seg['reached']:.2f} | {seg['episodes']} |"
                         )
             if "channels" in row:
                 lines += ["", f"Task channel per family ({row['label']}; q(c) over the second half of episodes):", ""]

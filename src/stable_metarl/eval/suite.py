@@ -28,7 +28,7 @@ from stable_metarl.config import (
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.coverage import coverage
 from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci
-from stable_metarl.eval.readaptation import segment_readaptation, summarize_readaptation
+from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.utils.io import atomic_write_text
 
 
@@ -170,10 +170,12 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
                 "return_curve": s[f"{split}_protocol"].get("returns", []),
             }
     if env == "toy1d-nonstationary":
-        out["readaptation"] = {
-            split: summarize_readaptation(segment_readaptation(ro, exp.eval_tasks[split], exp.env.base.step_size))
+        episodes = {
+            split: compact_records(segment_readaptation(ro, exp.eval_tasks[split], exp.env.base.step_size))
             for split, ro in rollouts.items()
         }
+        out["readaptation"] = {split: summarize_readaptation(eps) for split, eps in episodes.items()}
+        out["readaptation_episodes"] = episodes
     if env == "toy1d-multi" and method != "pearl":
         out["channels"] = {}
         for split, ro in rollouts.items():
@@ -330,6 +332,11 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
             for extra in ("readaptation", "channels"):
                 if any(extra in r for r in results):
                     rows[method][extra] = {str(r["seed"]): r[extra] for r in results if extra in r}
+            if all("readaptation_episodes" in r for r in results):  # the seeds' episodes together
+                rows[method]["readaptation_pooled"] = {
+                    split: summarize_readaptation([e for r in results for e in r["readaptation_episodes"][split]])
+                    for split in ("test", "ood")
+                }
             out["total_wall_clock_s"] += wall
         out["envs"][env] = {
             "methods": rows,
