@@ -13,7 +13,7 @@ from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.coverage import coverage
-from stable_metarl.eval.metrics import stability
+from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci_ragged
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.eval.results_markdown import results_markdown
 from stable_metarl.eval.suite import (
@@ -22,10 +22,12 @@ from stable_metarl.eval.suite import (
     aggregate,
     config_differences,
     declared_group_order,
+    family_aggregate,
     job_config,
     ood_comparison,
     run_suite,
     split_aggregate,
+    task_families,
     write_env_report,
 )
 from stable_metarl.nn.equivariance import equivariance_error
@@ -268,6 +270,36 @@ def test_nonstationary_results_keep_episodes_and_pool_them_over_seeds(tmp_path):
     md = results_markdown(suite)
     assert "| median extra steps vs straight path | reached goal | segments |" in md
     assert f"| test | 0 | {pooled[0]['score']:.3f} |" in md
+
+
+def test_ragged_bootstrap_ci_covers_the_iqm_and_narrows_with_more_tasks():
+    rng = np.random.default_rng(0)
+    few = [rng.normal(0.5, 0.3, n) for n in (2, 5, 3)]
+    many = [rng.normal(0.5, 0.3, n) for n in (40, 50, 30)]
+    lo_f, hi_f = stratified_bootstrap_ci_ragged(few)
+    lo_m, hi_m = stratified_bootstrap_ci_ragged(many)
+    assert lo_f <= iqm(np.concatenate(few)) <= hi_f and lo_m <= iqm(np.concatenate(many)) <= hi_m
+    assert hi_m - lo_m < hi_f - lo_f
+    assert stratified_bootstrap_ci_ragged([np.ones(3), np.ones(1)]) == (1.0, 1.0)
+    with pytest.raises(ValueError, match="at least one task"):
+        stratified_bootstrap_ci_ragged([np.ones(2), []])
+
+
+def test_family_aggregate_splits_scores_by_each_seeds_families():
+    def result(scores, fams):
+        return {"test": {"task_scores": scores, "task_families": fams}}
+
+    results = [result([1.0, 0.0, 1.0], ["goal", "velocity", "goal"]), result([0.2, 1.0], ["velocity", "goal"])]
+    fam = family_aggregate(results, "test")
+    assert list(fam) == ["goal", "velocity"]
+    assert fam["goal"]["iqm"] == 1.0 and fam["goal"]["tasks"] == 3
+    assert fam["velocity"]["tasks"] == 2 and fam["velocity"]["min"] == 0.0
+    # one result without families (written before they were kept): no family table at all
+    assert family_aggregate([*results, {"test": {"task_scores": [0.5]}}], "test") == {}
+    # a schedule of tasks (non-stationary) has no single family
+    sched = TaskSchedule((Task(0, np.array([2.0]), "goal"), Task(1, np.array([0.5]), "velocity")))
+    assert task_families([sched]) is None
+    assert task_families([Task(1, np.array([0.5]), "velocity")]) == ["velocity"]
 
 
 def test_channel_probabilities_measure_separation():

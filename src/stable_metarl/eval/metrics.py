@@ -54,3 +54,17 @@ def stratified_bootstrap_ci(scores: np.ndarray, stat=iqm, reps: int = 2000, alph
         t_idx = rng.integers(0, n_tasks, (n_seeds, n_tasks))
         stats[i] = stat(scores[s_idx[:, None], t_idx])
     return float(np.quantile(stats, alpha / 2)), float(np.quantile(stats, 1 - alpha / 2))
+
+
+def stratified_bootstrap_ci_ragged(per_seed, stat=iqm, reps: int = 2000, alpha: float = 0.05, seed: int = 0):
+    """``stratified_bootstrap_ci`` for seeds with different numbers of tasks (a family's share of
+    each seed's task pool, say): seeds resampled, then each drawn seed's own tasks."""
+    per_seed = [np.asarray(s, dtype=np.float64).ravel() for s in per_seed]
+    if not per_seed or any(s.size == 0 for s in per_seed):
+        raise ValueError("stratified_bootstrap_ci_ragged: expected at least one seed, each with at least one task")
+    rng = np.random.default_rng(seed)
+    stats = np.empty(reps)
+    for i in range(reps):
+        drawn = [per_seed[j] for j in rng.integers(0, len(per_seed), len(per_seed))]
+        stats[i] = stat(np.concatenate([s[rng.integers(0, s.size, s.size)] for s in drawn]))
+    return float(np.quantile(stats, alpha / 2)), float(np.quantile(stats, 1 - alpha / 2))

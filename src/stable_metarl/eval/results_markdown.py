@@ -94,6 +94,27 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
             lines.append(f"OOD: STABLE's CI lies above those of: {beaten}.")
             if comp["not_beaten"]:
                 lines.append(f"**Not beaten with non-overlapping CIs: {', '.join(comp['not_beaten'])}.**")
+        with_families = {k: r for k, r in rows.items() if r.get("families", {}).get("test")}
+        if with_families:
+            lines += [
+                "",
+                "Per task family (IQM and 95 % CI over seeds and that family's tasks; the lowest task score "
+                "in brackets after the task count). A velocity target near 0 leaves almost no room between "
+                "standing still and the oracle, so one such task can score far below -1 and pull a mean "
+                "down; an IQM is robust to that.",
+                "",
+                "| method | family | test IQM [95 % CI] | OOD IQM [95 % CI] | tasks test (lowest) "
+                "| tasks OOD (lowest) |",
+                "|---|---|---|---|---|---|",
+            ]
+            for row in with_families.values():
+                fam_test, fam_ood = row["families"]["test"], row["families"].get("ood", {})
+                for name, t in fam_test.items():
+                    o = fam_ood.get(name)
+                    lines.append(
+                        f"| {row['label']} | {name} | {_fmt(t)} | {_fmt(o) if o else '—'} | "
+                        f"{t['tasks']} ({t['min']:.1f}) | " + (f"{o['tasks']} ({o['min']:.1f}) |" if o else "— |")
+                    )
         if any("readaptation" in row for row in rows.values()):
             lines += [
                 "",

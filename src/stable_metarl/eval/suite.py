@@ -25,9 +25,10 @@ from stable_metarl.config import (
     load_run_config,
     parse_overrides,
 )
+from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.coverage import coverage
-from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci
+from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci, stratified_bootstrap_ci_ragged
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.utils.io import atomic_write_text
 
@@ -169,6 +170,12 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
                 "task_returns": final[split]["protocol_returns"],
                 "return_curve": s[f"{split}_protocol"].get("returns", []),
             }
+    families = {split: task_families(tasks) for split, tasks in exp.eval_tasks.items()}
+    for split, names in families.items():
+        if names is not None and len(set(names)) > 1:  # per-family tables need each task's family
+            for key in (split, f"{split}_protocol"):
+                if key in out:
+                    out[key]["task_families"] = names
     if env == "toy1d-nonstationary":
         episodes = {
             split: compact_records(segment_readaptation(ro, exp.eval_tasks[split], exp.env.base.step_size))
@@ -189,6 +196,13 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(out, indent=2))
     return out
+
+
+def task_families(tasks: list) -> list[str] | None:
+    """Each evaluation task's family name; None for tasks that are schedules of several tasks."""
+    if not all(isinstance(t, Task) for t in tasks):
+        return None
+    return [t.family_name for t in tasks]
 
 
 def adopt_run(env: str, method: str, seed: int, source: Path, *, runs_dir: Path, overrides: dict) -> Path:
@@ -291,6 +305,28 @@ def split_aggregate(results: list[dict], key: str) -> dict:
     return agg
 
 
+def family_aggregate(results: list[dict], key: str) -> dict:
+    """{family: IQM and 95 % CI of its tasks' scores over seeds} for results whose tasks come in
+    several families; {} when a result lacks the families (written before they were kept)."""
+    rows = [r[key] for r in results if key in r]
+    if not rows or not all("task_families" in r for r in rows):
+        return {}
+    names = sorted({n for r in rows for n in r["task_families"]})
+    out = {}
+    for name in names:
+        per_seed = [[s for s, n in zip(r["task_scores"], r["task_families"], strict=True) if n == name] for r in rows]
+        per_seed = [s for s in per_seed if s]
+        lo, hi = stratified_bootstrap_ci_ragged(per_seed)
+        out[name] = {
+            "iqm": iqm(np.concatenate(per_seed)),
+            "ci_low": lo,
+            "ci_high": hi,
+            "tasks": int(sum(len(s) for s in per_seed)),
+            "min": float(min(min(s) for s in per_seed)),
+        }
+    return out
+
+
 def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) -> dict:
     """suite.json: per env and method (PEARL's own protocol as its own row), and with ``plan``
     the coverage of the suite's plan (off for pilots, a few runs that are no plan's part).
@@ -325,6 +361,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
                     "seeds": sorted(r["seed"] for r in results),
                     "test": split_aggregate(results, t_key),
                     "ood": split_aggregate(results, o_key),
+                    "families": {"test": family_aggregate(results, t_key), "ood": family_aggregate(results, o_key)},
                     "wall_clock_s_total": wall,
                     "wall_clock_s_mean": wall / len(results),
                     "env_steps": int(np.median([r["env_steps"] for r in results])),
