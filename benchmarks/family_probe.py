@@ -1,0 +1,99 @@
+"""What a finished run on a multi-family toy env (Toy1D-multi) does in each family's tasks.
+
+For every evaluation task (test and OOD), over the second half of the final policy's episode:
+the mean of the most likely posterior component (the encoder's estimate of the task parameter,
+in its own units), the mean action, the mean velocity reached, and the task's score. Per family it
+summarises how often the agent stands still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of
+estimate and target (the latent's sign and scale are the encoder's own, and may differ between
+families). Writes --out (JSON) if given.
+
+    python benchmarks/family_probe.py RUN_DIR [RUN_DIR ...] [--out FILE] [--tasks]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stable_metarl.algorithms.stable import load_experiment
+from stable_metarl.utils.io import atomic_write_text
+
+STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
+
+
+def probe_run(run_dir: Path) -> dict:
+    torch.manual_seed(0)  # the episodes' latent-sampling noise: the same episodes every time
+    exp = load_experiment(run_dir)
+    final, rollouts = exp.evaluate()
+    step = exp.env.step_size
+    out = {"run_dir": str(run_dir), "splits": {}}
+    for split, ro in rollouts.items():
+        H = ro.act.shape[1]
+        half = slice(H // 2, H)
+        x = torch.cat([ro.obs[:, :1, 0], ro.next_obs[:, :, 0]], dim=1).numpy()
+        vel = np.diff(x, axis=1) / step
+        tasks = []
+        for b, task in enumerate(exp.eval_tasks[split]):
+            tasks.append(
+                {
+                    "family": task.family_name,
+                    "target": float(np.asarray(task.target)[0]),
+                    "estimate": float(ro.posterior_means[b, 1:, 0][half].mean()),
+                    "action": float(ro.act[b, half, 0].mean()),
+                    "velocity": float(vel[b, half].mean()),
+                    "score": float(final[split]["scores"][b]),
+                }
+            )
+        families = {}
+        for name in sorted({t["family"] for t in tasks}):
+            fam = [t for t in tasks if t["family"] == name]
+            target = np.array([t["target"] for t in fam])
+            est = np.array([t["estimate"] for t in fam])
+            families[name] = {
+                "tasks": len(fam),
+                "median_score": float(np.median([t["score"] for t in fam])),
+                "stands_still": float(np.mean([abs(t["velocity"]) < STILL for t in fam])),
+                "estimate_target_corr": float(np.corrcoef(est, target)[0, 1]) if len(fam) > 2 else float("nan"),
+            }
+        out["splits"][split] = {"families": families, "tasks": tasks}
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dirs", type=Path, nargs="+")
+    parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--tasks", action="store_true", help="also print every task")
+    args = parser.parse_args(argv)
+    results = []
+    print("| run | split | family | tasks | median score | stands still | corr(estimate, target) |")
+    print("|---|---|---|---|---|---|---|")
+    for run_dir in args.run_dirs:
+        res = probe_run(run_dir)
+        results.append(res)
+        for split, block in res["splits"].items():
+            for name, f in block["families"].items():
+                print(
+                    f"| {run_dir} | {split} | {name} | {f['tasks']} | {f['median_score']:.2f} | "
+                    f"{f['stands_still']:.2f} | {f['estimate_target_corr']:.2f} |"
+                )
+            if args.tasks:
+                for t in sorted(block["tasks"], key=lambda t: (t["family"], t["target"])):
+                    print(
+                        f"    {split} {t['family']:8s} target {t['target']:+7.2f} estimate {t['estimate']:+6.2f} "
+                        f"action {t['action']:+.2f} velocity {t['velocity']:+.2f} score {t['score']:+.2f}"
+                    )
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(args.out, json.dumps(results, indent=2))
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
