@@ -41,6 +41,12 @@ def test_critic_target_formula():
         qs = target_q(batch.next_obs, a2, batch.next_enc)
         manual = 0.5 * batch.rew + 0.9 * (1 - batch.done) * (torch.minimum(qs[0], qs[1]) - 0.2 * logp2)
     assert torch.allclose(y, manual)
+    # symlog rewards: only the reward term changes, to 0.5 sign(r) log(1 + |r|)
+    torch.manual_seed(5)
+    y_log = critic_target(batch, pol, target_q, alpha, 0.9, 0.5, symlog_rewards=True)
+    squashed = torch.sign(batch.rew) * torch.log1p(batch.rew.abs())
+    assert torch.allclose(y_log - y, 0.5 * (squashed - batch.rew), atol=1e-6)
+    assert not torch.allclose(y_log, y)
 
 
 def test_ensemble_equals_two_separate_critics():

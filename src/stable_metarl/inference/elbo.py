@@ -15,16 +15,12 @@ import torch
 
 from stable_metarl.inference.decoder import TransitionDecoder
 from stable_metarl.inference.encoder import Posterior
+from stable_metarl.utils.symlog import symlog
 
 
 def gaussian_kl(mean_q: torch.Tensor, var_q: torch.Tensor, mean_p: torch.Tensor, var_p: torch.Tensor) -> torch.Tensor:
     """KL(N(mean_q, diag var_q) || N(mean_p, diag var_p)), summed over the last axis."""
     return 0.5 * (torch.log(var_p / var_q) + (var_q + (mean_q - mean_p) ** 2) / var_p - 1.0).sum(-1)
-
-
-def symlog(x: torch.Tensor) -> torch.Tensor:
-    """sign(x) log(1 + |x|) (DreamerV3): compresses large magnitudes, keeps the sign, odd."""
-    return torch.sign(x) * torch.log1p(x.abs())
 
 
 def categorical_kl_to_uniform(probs: torch.Tensor) -> torch.Tensor:

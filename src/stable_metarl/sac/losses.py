@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import torch
 
 from stable_metarl.sac.networks import EnsembleCritic, Policy
+from stable_metarl.utils.symlog import symlog
 
 
 @dataclass
@@ -29,12 +30,15 @@ def critic_target(
     alpha: torch.Tensor,
     gamma: float,
     reward_scale: float,
+    symlog_rewards: bool = False,
 ) -> torch.Tensor:
-    """y = scale * r + gamma (1 - d) (min_i Q_targ,i(s', a') - alpha log pi(a'|s')), a' ~ pi."""
+    """y = scale * r + gamma (1 - d) (min_i Q_targ,i(s', a') - alpha log pi(a'|s')), a' ~ pi;
+    with ``symlog_rewards`` r is replaced by sign(r) log(1 + |r|)."""
     with torch.no_grad():
         next_a, next_logp = policy(batch.next_obs, batch.next_enc)
         q_next = target_critic(batch.next_obs, next_a, batch.next_enc).min(0).values
-        return reward_scale * batch.rew + gamma * (1.0 - batch.done) * (q_next - alpha * next_logp)
+        r = symlog(batch.rew) if symlog_rewards else batch.rew
+        return reward_scale * r + gamma * (1.0 - batch.done) * (q_next - alpha * next_logp)
 
 
 def critic_loss(batch: SACBatch, critic: EnsembleCritic, target: torch.Tensor) -> tuple[torch.Tensor, dict]:

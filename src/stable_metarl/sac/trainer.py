@@ -45,6 +45,7 @@ class SACTrainer(torch.nn.Module):
         tau: float,
         reward_scale: float,
         target_entropy_factor: float,
+        symlog_rewards: bool = False,
         init_alpha: float,
         learn_alpha: bool,
     ) -> None:
@@ -55,6 +56,7 @@ class SACTrainer(torch.nn.Module):
             p.requires_grad_(False)
         self.log_alpha = torch.nn.Parameter(torch.tensor(math.log(init_alpha)), requires_grad=learn_alpha)
         self.gamma, self.tau, self.reward_scale = gamma, tau, reward_scale
+        self.symlog_rewards = symlog_rewards
         self.target_entropy = -target_entropy_factor * action_dim
         self.learn_alpha = learn_alpha
         self.policy_opt = make_adam(policy.parameters(), lr)
@@ -80,7 +82,9 @@ class SACTrainer(torch.nn.Module):
         critic: PEARL's encoder learns through the Bellman error (its z in ``batch.enc`` carries
         gradients) plus its KL. The policy always sees the encodings detached."""
         alpha = self.alpha
-        target = critic_target(batch, self.policy, self.target_critic, alpha, self.gamma, self.reward_scale)
+        target = critic_target(
+            batch, self.policy, self.target_critic, alpha, self.gamma, self.reward_scale, self.symlog_rewards
+        )
         c_loss, stats = critic_loss(batch, self.critic, target)
         check_finite("sac/critic_loss", c_loss)
         total = c_loss if aux_loss is None else c_loss + aux_loss
@@ -127,6 +131,7 @@ def sac_trainer_from_config(sac_cfg, policy: Policy, critic: EnsembleCritic, act
         gamma=sac_cfg.gamma,
         tau=sac_cfg.tau,
         reward_scale=sac_cfg.reward_scale,
+        symlog_rewards=sac_cfg.symlog_rewards,
         target_entropy_factor=sac_cfg.target_entropy_factor,
         init_alpha=sac_cfg.init_alpha,
         learn_alpha=sac_cfg.learn_alpha,
