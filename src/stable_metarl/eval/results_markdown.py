@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from stable_metarl.eval.metrics import MIN_PEAK_FOR_STABILITY
 
 
@@ -127,30 +125,19 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 "half or more were not).",
             ]
         for row in rows.values():
-            if "readaptation" in row:
+            pooled = row.get("readaptation_pooled")
+            if "readaptation" in row and pooled is None:
+                lines += ["", f"Re-adaptation: {row['label']}: a result lacks its episodes (written before they "
+                          "were kept); rerun its job's evaluation to pool them."]  # fmt: skip
+            elif pooled is not None:
                 lines += ["", f"Re-adaptation: {row['label']}", ""]
                 lines += [
                     "| split | segment | score | median extra steps vs straight path | reached goal | segments |",
                     "|---|---|---|---|---|---|",
                 ]
-                pooled = row.get("readaptation_pooled")
                 for split in ("test", "ood"):
-                    if pooled is not None:
-                        segs = pooled[split]
-                    else:  # results written before episodes were kept: no pooled median to give
-                        per_seed = [v[split] for v in row["readaptation"].values()]
-                        segs = [
-                            {
-                                "score": np.mean([p[k]["score"] for p in per_seed]),
-                                "reached": np.mean([p[k]["reached"] for p in per_seed]),
-                                "median_extra_steps": "n/a",
-                                "episodes": "?",
-                            }
-                            for k in range(len(per_seed[0]))
-                        ]
-                    for k, seg in enumerate(segs):
-                        ex = seg["median_extra_steps"]
-                        ex = "never" if ex is None else ex if isinstance(ex, str) else f"{ex:.0f}"
+                    for k, seg in enumerate(pooled[split]):
+                        ex = "never" if seg["median_extra_steps"] is None else f"{seg['median_extra_steps']:.0f}"
                         lines.append(
                             f"| {split} | {k} | {seg['score']:.3f} | {ex} | {seg['reached']:.2f} | {seg['episodes']} |"
                         )
