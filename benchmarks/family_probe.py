@@ -5,7 +5,8 @@ the mean of the most likely posterior component (the encoder's estimate of the t
 in its own units), the mean action, the mean velocity reached, and the task's score. Per family it
 summarises how often the agent stands still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of
 estimate and target (the latent's sign and scale are the encoder's own, and may differ between
-families). Writes --out (JSON) if given.
+families). For the velocity family it also checks whether each episode ends where the goal
+family's estimate-to-goal map would put a goal (``goal_reading``). Writes --out (JSON) if given.
 
     python benchmarks/family_probe.py RUN_DIR [RUN_DIR ...] [--out FILE] [--tasks]
 """
@@ -46,6 +47,7 @@ def probe_run(run_dir: Path) -> dict:
                     "estimate": float(ro.posterior_means[b, 1:, 0][half].mean()),
                     "action": float(ro.act[b, half, 0].mean()),
                     "velocity": float(vel[b, half].mean()),
+                    "final_x": float(x[b, -1]),
                     "score": float(final[split]["scores"][b]),
                 }
             )
@@ -60,8 +62,30 @@ def probe_run(run_dir: Path) -> dict:
                 "stands_still": float(np.mean([abs(t["velocity"]) < STILL for t in fam])),
                 "estimate_target_corr": float(np.corrcoef(est, target)[0, 1]) if len(fam) > 2 else float("nan"),
             }
+        goal_like = goal_reading(tasks)
+        if goal_like is not None:
+            families["velocity"]["read_as_goal"] = goal_like
         out["splits"][split] = {"families": families, "tasks": tasks}
     return out
+
+
+def goal_reading(tasks: list[dict]) -> dict | None:
+    """Does the policy read a velocity task's estimate as a goal? Fits goal = a * estimate + b over
+    the goal tasks, and compares where each velocity episode ended with the goal its estimate
+    would mean: an agent that ignores the task channel stops there instead of moving on."""
+    goals = [t for t in tasks if t["family"] == "goal"]
+    vels = [t for t in tasks if t["family"] == "velocity"]
+    if len(goals) < 3 or len(vels) < 3:
+        return None
+    a, b = np.polyfit([t["estimate"] for t in goals], [t["target"] for t in goals], 1)
+    reading = np.array([a * t["estimate"] + b for t in vels])
+    final = np.array([t["final_x"] for t in vels])
+    return {
+        "fit": [float(a), float(b)],
+        "corr_final_x_goal_reading": float(np.corrcoef(final, reading)[0, 1]),
+        "median_abs_gap": float(np.median(np.abs(final - reading))),
+        "median_abs_final_x": float(np.median(np.abs(final))),
+    }
 
 
 def main(argv=None) -> int:
@@ -81,6 +105,13 @@ def main(argv=None) -> int:
                 print(
                     f"| {run_dir} | {split} | {name} | {f['tasks']} | {f['median_score']:.2f} | "
                     f"{f['stands_still']:.2f} | {f['estimate_target_corr']:.2f} |"
+                )
+            g = block["families"].get("velocity", {}).get("read_as_goal")
+            if g is not None:
+                print(
+                    f"    {split} velocity: corr(final x, goal its estimate would mean) "
+                    f"{g['corr_final_x_goal_reading']:.2f}, median |gap| {g['median_abs_gap']:.1f} "
+                    f"(median |final x| {g['median_abs_final_x']:.1f})"
                 )
             if args.tasks:
                 for t in sorted(block["tasks"], key=lambda t: (t["family"], t["target"])):
