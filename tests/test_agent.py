@@ -113,17 +113,25 @@ def test_decoder_equivariant(case):
     assert equivariance_error(dec, reps_in, [sp.state, sp.trivial], [s, a, c, z]) < 1e-10
 
 
-@pytest.mark.parametrize("mode", ["sample", "sample+confidence", "belief", "grid", "grid+smoothing"])
+@pytest.mark.parametrize(
+    "mode", ["sample", "sample+confidence", "sample+slots+confidence", "belief", "grid", "grid+smoothing"]
+)
 @pytest.mark.parametrize("case", CASES)
 def test_task_representation_equivariant(case, mode):
     sp = spaces_for(case)
-    confidence = mode.endswith("+confidence")
+    confidence, slots = "+confidence" in mode, "+slots" in mode
     smoothing = 1.0 if mode.endswith("+smoothing") else 0.0
     tr = TaskRepresentation(
-        sp, mode.split("+")[0], grid_resolution=6, grid_range=3.0, grid_smoothing=smoothing, confidence=confidence
+        sp,
+        mode.split("+")[0],
+        grid_resolution=6,
+        grid_range=3.0,
+        grid_smoothing=smoothing,
+        confidence=confidence,
+        channel_slots=slots,
     )
     if confidence:
-        assert tr.dim == sp.num_channels + 2 * sp.latent.dim + 1
+        assert tr.dim == sp.num_channels + (sp.num_channels if slots else 1) * sp.latent.dim + sp.latent.dim + 1
     B, C, K, n = 5, sp.num_channels, sp.num_clusters, sp.latent.dim
     torch.manual_seed(0)
     probs = torch.softmax(torch.randn(B, C * K, dtype=torch.float64), -1)
@@ -141,6 +149,23 @@ def test_task_representation_equivariant(case, mode):
     reps = posterior_reps(sp)
     err = equivariance_error(fn, [*reps, sp.clusters.copies(C), sp.latent], [tr.rep], [probs, means, var, gumbel, eps])
     assert err < 1e-10
+
+
+def test_channel_slots_put_the_sample_in_its_channels_slot():
+    sp = spaces_for("toy1d-C2")
+    from stable_metarl.inference import Posterior
+
+    C, K, n = sp.num_channels, sp.num_clusters, sp.latent.dim
+    assert C == 2
+    probs = torch.zeros(2, C, K)
+    probs[0, 0, 0] = probs[1, 1, 0] = 1.0  # episode 0 in channel 0, episode 1 in channel 1
+    means = torch.full((2, C, K, n), 0.7)
+    post = Posterior(probs, means, torch.full((2, C, K, n), 1e-12))
+    plain = TaskRepresentation(sp, "sample")(post)
+    slots = TaskRepresentation(sp, "sample", channel_slots=True)(post)
+    assert torch.allclose(plain[:, C:], torch.full((2, n), 0.7), atol=1e-4)
+    assert torch.allclose(slots[:, C:], torch.tensor([[0.7, 0.0], [0.0, 0.7]]), atol=1e-4)
+    assert torch.equal(slots[:, :C], plain[:, :C])  # the one-hot channel is unchanged
 
 
 def test_smoothed_grid_tracks_a_sharp_posterior_between_grid_points():

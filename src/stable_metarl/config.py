@@ -151,6 +151,10 @@ class TrainConfig:
     #: so it can tell a prior draw (episode start) from a sharp posterior. Without it, Toy1D's
     #: equivariant agent stalls near x = 0 on small goals (benchmarks/results/toy1d_v1_*)
     sample_confidence: bool = True
+    #: policy_input="sample": the sample goes into its channel's own copy of the latent space, so
+    #: the policy cannot read one family's z as another's (a Toy1D-multi run read target
+    #: velocities as goals: benchmarks/family_probe.py)
+    channel_slots: bool = False
     oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
     grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis

@@ -63,6 +63,7 @@ class StableAgent(nn.Module):
             grid_range=cfg.train.grid_range,
             grid_smoothing=cfg.train.grid_smoothing,
             confidence=cfg.train.sample_confidence,
+            channel_slots=cfg.train.channel_slots,
         )
         sac_spaces, encoding = self.spaces, self.task_rep.rep
         if not sac.equivariant:  # ablation: the same encodings into plain policy and critics

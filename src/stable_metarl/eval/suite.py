@@ -91,7 +91,10 @@ _NOT_RESULT_KEYS = {"train.threads", "train.checkpoint_interval"}
 
 #: keys read only by one policy input: a run with another cannot differ by them (so adding one,
 #: such as train.grid_smoothing, leaves every other method's results valid)
-_POLICY_INPUT_KEYS = {"grid": {"train.grid_resolution", "train.grid_range", "train.grid_smoothing"}}
+_POLICY_INPUT_KEYS = {
+    "grid": {"train.grid_resolution", "train.grid_range", "train.grid_smoothing"},
+    "sample": {"train.channel_slots"},
+}
 
 
 #: the STABLE encoder's keys that PEARL's own encoder reads (algorithms/pearl.py); it reads no other

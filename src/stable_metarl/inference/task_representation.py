@@ -26,6 +26,7 @@ class TaskRepresentation:
         grid_smoothing: float = 0.0,
         oracle_scale: float = 0.2,
         confidence: bool = False,
+        channel_slots: bool = False,
     ) -> None:
         if mode not in ("sample", "belief", "grid", "oracle"):
             raise ValueError(f"policy_input={mode!r}: expected 'sample', 'belief', 'grid' or 'oracle'")
@@ -35,9 +36,15 @@ class TaskRepresentation:
         # the episode start or from a sharp posterior; near the start state the policy then learns
         # to ignore z, which is what strands it there when the goal is near.
         self.confidence = confidence and mode == "sample"
+        # ``sample`` + channel slots: the sample goes into its channel's own copy of the latent space
+        # (zeros in the others), so one z value means different tasks in different channels. With a
+        # single latent slot the policy must learn to gate z by the one-hot channel, and a Toy1D-multi
+        # run read target velocities as goals (benchmarks/family_probe.py). The channel c is invariant,
+        # so each slot transforms by J_g like z itself.
+        self.channel_slots = channel_slots and mode == "sample"
         C, O = spaces.num_channels, spaces.num_orbits
-        if mode in ("sample", "oracle"):  # one-hot channel (+) a point in the latent space
-            self.rep = direct_sum(spaces.channels, spaces.latent)
+        if mode in ("sample", "oracle"):  # one-hot channel (+) a point in the latent space (or C slots)
+            self.rep = direct_sum(spaces.channels, spaces.latent.copies(C) if self.channel_slots else spaces.latent)
             if self.confidence:
                 self.rep = direct_sum(self.rep, spaces.trivial, spaces.latent.abs())
         elif mode == "belief":
@@ -115,7 +122,8 @@ class TaskRepresentation:
             mean = post.means.reshape(B, C * K, n)[torch.arange(B), idx]
             var = post.vars.reshape(B, C * K, n)[torch.arange(B), idx]
             c = torch.nn.functional.one_hot(idx // K, C).to(mean.dtype)
-            out = [c, mean + var.sqrt() * eps]
+            z = mean + var.sqrt() * eps
+            out = [c, (c[:, :, None] * z[:, None, :]).reshape(B, C * n) if self.channel_slots else z]
             if self.confidence:
                 out += [flat[torch.arange(B), idx][:, None], 0.5 * torch.log(var)]
             return torch.cat(out, dim=-1)
