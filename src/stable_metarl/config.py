@@ -93,7 +93,8 @@ class SACConfig:
     reward_scale: float = 0.1  #: rewards are multiplied by this inside the critic target
     #: the critic learns returns of sign(r) log(1 + |r|). Monotone per step: where one policy
     #: maximises every step's reward (full speed toward the target, on the toy envs) it stays the
-    #: best, but tasks with 10x smaller rewards (Toy1D-multi's velocity family) weigh more in the fit
+    #: best, but tasks with 10x smaller rewards (Toy1D-multi's velocity family) weigh more in the
+    #: fit. Tried there, it did not help that family (benchmarks/results/suite_pilots/README.md)
     symlog_rewards: bool = False
     target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
     init_alpha: float = 0.1  #: initial temperature

@@ -54,10 +54,10 @@ def segment_readaptation(rollout, schedules, step_size: float, tol: float = 1.0)
 def summarize_readaptation(per_episode: list[list[dict]]) -> list[dict]:
     """Per segment index: mean score, median extra steps, and the share of episodes that reached the goal.
 
-    The median runs over every segment the oracle completes, counting one the agent never
-    completes as infinitely late: a median over only the reached segments would call an agent
-    that reaches 40 % of its goals (those that lay next to it) as quick as the oracle. It is
-    None when at least half the segments were never completed.
+    The median runs over every segment that the straight path completes, counting one the agent
+    never completes as infinitely late: a median over only the reached segments would call an
+    agent that reaches 40 % of its goals (those that lay next to it) as quick as the straight
+    path. It is None when at least half the segments were never completed.
     """
     n_seg = max(len(r) for r in per_episode)
     rows = []
