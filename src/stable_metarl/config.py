@@ -154,7 +154,8 @@ class TrainConfig:
     sample_confidence: bool = True
     #: policy_input="sample": the sample goes into its channel's own copy of the latent space, so
     #: the policy cannot read one family's z as another's (a Toy1D-multi run read target
-    #: velocities as goals: benchmarks/family_probe.py)
+    #: velocities as goals: benchmarks/family_probe.py). Tried there, it made both families worse
+    #: (benchmarks/results/suite_pilots/README.md)
     channel_slots: bool = False
     oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
