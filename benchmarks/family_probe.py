@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from stable_metarl.algorithms.stable import load_experiment
+from stable_metarl.eval.metrics import iqm
 from stable_metarl.utils.io import atomic_write_text
 
 STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
@@ -59,6 +60,7 @@ def probe_run(run_dir: Path) -> dict:
             families[name] = {
                 "tasks": len(fam),
                 "median_score": float(np.median([t["score"] for t in fam])),
+                "iqm_score": iqm([t["score"] for t in fam]),
                 "stands_still": float(np.mean([abs(t["velocity"]) < STILL for t in fam])),
                 "estimate_target_corr": float(np.corrcoef(est, target)[0, 1]) if len(fam) > 2 else float("nan"),
             }
@@ -95,15 +97,15 @@ def main(argv=None) -> int:
     parser.add_argument("--tasks", action="store_true", help="also print every task")
     args = parser.parse_args(argv)
     results = []
-    print("| run | split | family | tasks | median score | stands still | corr(estimate, target) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| run | split | family | tasks | IQM score | median score | stands still | corr(estimate, target) |")
+    print("|---|---|---|---|---|---|---|---|")
     for run_dir in args.run_dirs:
         res = probe_run(run_dir)
         results.append(res)
         for split, block in res["splits"].items():
             for name, f in block["families"].items():
                 print(
-                    f"| {run_dir} | {split} | {name} | {f['tasks']} | {f['median_score']:.2f} | "
+                    f"| {run_dir} | {split} | {name} | {f['tasks']} | {f['iqm_score']:.3f} | {f['median_score']:.2f} | "
                     f"{f['stands_still']:.2f} | {f['estimate_target_corr']:.2f} |"
                 )
             g = block["families"].get("velocity", {}).get("read_as_goal")

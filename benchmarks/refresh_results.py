@@ -18,9 +18,9 @@ import sys
 from pathlib import Path
 
 from stable_metarl.algorithms.stable import task_pools
-from stable_metarl.config import config_from_dict, parse_overrides
+from stable_metarl.config import config_from_dict
 from stable_metarl.envs.registry import make_env
-from stable_metarl.eval.suite import run_suite, task_families
+from stable_metarl.eval.suite import run_suite, stored_overrides, task_families
 from stable_metarl.utils.io import atomic_write_text
 
 HERE = Path(__file__).resolve().parent
@@ -50,7 +50,7 @@ def add_episodes(path: Path, results_dir: Path, runs_dir: Path) -> bool:
         return False
     path.unlink()  # the suite skips a job whose result is on disk
     try:
-        overrides = parse_overrides([f"{k}={v}" for k, v in old["overrides"].items()])
+        overrides = stored_overrides(old)
         run_suite(
             [old["env"]],
             [old["method"]],

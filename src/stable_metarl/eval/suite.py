@@ -387,14 +387,18 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
     return out
 
 
+def stored_overrides(result: dict) -> dict:
+    """The suite overrides a result was made with (stored as strings), parsed as on the command line."""
+    return parse_overrides([f"{k}={v}" for k, v in result.get("overrides", {}).items()])
+
+
 def result_staleness(result: dict) -> dict:
     """{key: [result's value, job's value now]} where a result's config differs from the config
     its job would run with today (its preset, method and overrides); {} for a result that
     predates results keeping their config (unchecked, as run_suite does)."""
     if "config" not in result:
         return {}
-    overrides = parse_overrides([f"{k}={v}" for k, v in result.get("overrides", {}).items()])
-    want = job_config(result["env"], result["method"], result["seed"], overrides)
+    want = job_config(result["env"], result["method"], result["seed"], stored_overrides(result))
     return {k: [h, w] for k, (h, w) in config_differences(config_from_dict(result["config"]), want).items()}
 
 
