@@ -21,7 +21,7 @@ from pathlib import Path
 
 from stable_metarl.config import parse_overrides
 from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import ENVS, METHODS, adopt_run, aggregate, run_suite, write_env_report
+from stable_metarl.eval.suite import ENVS, METHODS, PLANNED_METHODS, adopt_run, aggregate, run_suite, write_env_report
 from stable_metarl.utils.io import atomic_write_text
 
 HERE = Path(__file__).parent
@@ -30,7 +30,7 @@ HERE = Path(__file__).parent
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=list(ENVS))
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+    parser.add_argument("--methods", nargs="+", default=PLANNED_METHODS, choices=list(METHODS))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--shard", default="0/1", help="k/n: run jobs k, k+n, k+2n, ...")

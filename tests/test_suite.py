@@ -18,6 +18,7 @@ from stable_metarl.eval.readaptation import compact_records, segment_readaptatio
 from stable_metarl.eval.results_markdown import results_markdown
 from stable_metarl.eval.suite import (
     METHODS,
+    PLANNED_METHODS,
     adopt_run,
     aggregate,
     config_differences,
@@ -97,6 +98,24 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     assert aggregate(results, plan=False, drop_stale=False)["envs"]["toy1d"]["methods"]["pearl"]["seeds"] == [0, 1]
     report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
     assert "| toy1d | STABLE | 0 |" in report and "| toy1d | PEARL | 1 |" in report
+
+
+METHODS_COMPARED = ("stable", "abl_relabel_batch")
+
+
+def test_relabel_per_batch_is_tabled_beside_stable_with_the_same_scores_but_outside_the_plan(tmp_path):
+    results = tmp_path / "results" / "suite"
+    kw = {"results_dir": results, "runs_dir": tmp_path / "runs", "overrides": TINY, "log": lambda _: None}
+    run_suite(["toy1d"], ["stable", "abl_relabel_batch"], [0], **kw)
+    same, batch = (
+        json.loads((results / "toy1d" / m / "seed0.json").read_text()) for m in ("stable", "abl_relabel_batch")
+    )
+    assert batch["test"]["task_scores"] == same["test"]["task_scores"] and batch["ood"] == same["ood"]
+    assert "abl_relabel_batch" not in PLANNED_METHODS and "abl_relabel_none" in PLANNED_METHODS
+    suite = aggregate(results)
+    assert "abl_relabel_batch" not in suite["coverage"]["envs"]["toy1d"]["methods"]
+    assert suite["envs"]["toy1d"]["methods"]["abl_relabel_batch"]["same_training_as"] == "stable"
+    assert "ablation: relabel per SAC batch is the same computation as STABLE (equivariant)" in results_markdown(suite)
 
 
 def test_adopted_run_is_used_as_is_and_a_different_config_is_refused(tmp_path):

@@ -145,6 +145,39 @@ def test_relabeled_encodings_match_those_seen_while_acting(context):
     assert torch.allclose(exp.replay.enc[:4], ro.enc, atol=1e-5)
 
 
+@pytest.mark.parametrize("context", ["episode", "window"])
+def test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer(tmp_path, context):
+    """The encoder is fixed during the SAC steps, so encoding each batch on the fly (TIGR) gives
+    the encodings the buffer relabel stored: on a short run every metric agrees bit for bit (on
+    full Toy1D runs rounding differences appear after two SAC epochs, from the GRU's other batch
+    sizes). "none" keeps the
+    collector's older encodings and must differ (the control that shows the test can fail)."""
+    runs = {}
+    for mode in ("buffer", "batch", "none"):
+        cfg = tiny_cfg(**{"encoder.context": context, "train.relabel": mode, "train.recon_steps": 10})
+        train(cfg, tmp_path / mode, progress=False)
+        runs[mode] = read_metrics(tmp_path / mode)  # every loss, return and evaluation, without timings
+    assert runs["batch"] == runs["buffer"]
+    assert runs["none"] != runs["buffer"]
+
+
+def test_relabel_none_gives_sac_the_encodings_computed_while_collecting():
+    exp = Experiment(tiny_cfg(**{"train.relabel": "none", "train.recon_steps": 10}))
+    for _ in range(3):
+        exp.run_epoch()
+    stored = exp.replay.enc[: exp.replay.size].clone()
+    torch.manual_seed(1)
+    rows, times = exp.replay.sample_index(exp.cfg.sac.batch_size)
+    torch.manual_seed(1)
+    batch = exp.agent.sac_batch(exp.replay)
+    assert torch.equal(batch.enc, stored[rows, times]) and torch.equal(batch.next_enc, stored[rows, times + 1])
+    exp.agent.relabel_buffer(exp.replay)  # what "buffer" would have given SAC instead
+    # every epoch's episodes were encoded before that epoch's ELBO steps moved the encoder
+    for epoch in range(3):
+        old, new = stored[4 * epoch : 4 * epoch + 4], exp.replay.enc[4 * epoch : 4 * epoch + 4]
+        assert not torch.allclose(old, new, atol=1e-3), f"epoch {epoch}"
+
+
 def test_persistent_warmup_holds_one_action_per_episode():
     exp = Experiment(tiny_cfg(**{"train.warmup_actions": "persistent", "train.initial_epochs": 2, "train.epochs": 3}))
     for epoch in range(3):

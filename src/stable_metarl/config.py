@@ -144,7 +144,13 @@ class TrainConfig:
     #: freezing stops that and saves the ELBO time (10 continued Toy1D epochs: no clear effect)
     encoder_epochs: int = 0
     policy_steps: int = 1024  #: SAC updates per epoch
-    relabel: str = "buffer"  #: "buffer" (re-encode the whole buffer, CEMRL) or "batch" (per SAC batch, TIGR)
+    #: the encodings SAC reads: "buffer" (re-encode the whole buffer after the ELBO steps, CEMRL),
+    #: "batch" (encode each SAC batch on the fly, TIGR) or "none" (keep the ones computed while
+    #: collecting, by the encoder of that epoch). The encoder does not change during the SAC steps,
+    #: so "batch" computes the encodings "buffer" stores, up to float rounding (the GRU runs at
+    #: other batch sizes), at ~5x the wall clock on Toy1D (tests/test_training.py); "none" is the
+    #: ablation that shows what relabeling buys
+    relabel: str = "buffer"
     #: task representation for the policy: "sample" | "belief" | "grid", or "oracle" (the true task
     #: parameter and family: the upper bound task inference can approach, and a pipeline check)
     policy_input: str = "sample"
@@ -192,7 +198,7 @@ class ExperimentConfig:
             "encoder.objective": (self.encoder.objective, ("elbo", "marginal", "both", "em")),
             "train.algorithm": (self.train.algorithm, ("stable", "pearl")),
             "train.warmup_actions": (self.train.warmup_actions, ("policy", "persistent")),
-            "train.relabel": (self.train.relabel, ("buffer", "batch")),
+            "train.relabel": (self.train.relabel, ("buffer", "batch", "none")),
             "train.policy_input": (self.train.policy_input, ("sample", "belief", "grid", "oracle")),
             "train.symmetry_breaking": (
                 self.train.symmetry_breaking,

@@ -197,7 +197,7 @@ class StableAgent(nn.Module):
 
     def sac_batch(self, replay: EpisodicReplay) -> SACBatch:
         rows, times = replay.sample_index(self.cfg.sac.batch_size)
-        if self.cfg.train.relabel == "buffer" or self.encodings_fixed:
+        if self.cfg.train.relabel != "batch" or self.encodings_fixed:  # relabeled, or "none": as collected
             enc, next_enc = replay.enc[rows, times], replay.enc[rows, times + 1]
         else:  # TIGR: encode this batch's contexts on the fly
             both = self.encodings_at(replay, rows, torch.stack([times, times + 1], dim=1))

@@ -2,7 +2,8 @@
 
 1. collect one episode in each of ``tasks_per_epoch`` train tasks, all stepped together;
 2. ``recon_steps`` ELBO steps on windows from the episodic replay;
-3. relabel: re-encode the buffer (CEMRL/STABLE) or encode each SAC batch on the fly (TIGR);
+3. relabel: re-encode the buffer (CEMRL/STABLE), encode each SAC batch on the fly (TIGR; the
+   same encodings, since the encoder is fixed during the SAC steps) or keep the collector's (ablation);
 4. ``policy_steps`` SAC updates;
 5. every ``eval_interval`` epochs, zero-shot deterministic evaluation on test and OOD tasks.
 

@@ -69,6 +69,16 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 "cheetah-vel: undiscounted episode returns (no oracle to normalise by; higher is better); "
                 "stability is not defined for returns."
             )
+        for row in rows.values():
+            if row.get("same_training_as") in rows:
+                lines += [
+                    "",
+                    f"{row['label']} is the same computation as {rows[row['same_training_as']]['label']} up "
+                    "to float rounding: the encoder is fixed during the SAC steps, so a batch encoded on the fly "
+                    "gets the encodings the buffer relabel stores (a test checks every metric of a short run; "
+                    "on full Toy1D runs the two agree for the first SAC epochs, then rounding differences "
+                    "grow). It is outside the plan; its runs on disk are tabled.",
+                ]
         # a method's protocol row shares its runs: count each method's runs once
         env_wall = sum(r["wall_clock_s_total"] for name, r in rows.items() if not name.endswith("_protocol"))
         n_runs = sum(len(r["seeds"]) for name, r in rows.items() if not name.endswith("_protocol"))

@@ -38,6 +38,9 @@ class Method:
     label: str
     overrides: dict = field(default_factory=dict)
     equivariant: bool = True  #: False: a non-equivariant baseline STABLE's OOD score must beat
+    #: a method that computes what another does, up to float rounding (a test checks it): outside
+    #: the plan, since its seeds would rerun that method's; the runs it has are still tabled
+    same_training_as: str | None = None
 
 
 METHODS: dict[str, Method] = {
@@ -58,8 +61,17 @@ METHODS: dict[str, Method] = {
     "abl_plain_policy": Method(
         "ablation: equivariant encoder, plain policy", {"sac.equivariant": False}, equivariant=False
     ),
-    "abl_relabel_batch": Method("ablation: relabel per SAC batch", {"train.relabel": "batch"}),
+    "abl_relabel_batch": Method(
+        "ablation: relabel per SAC batch",
+        {"train.relabel": "batch"},
+        # tests/test_training.py::test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer
+        same_training_as="stable",
+    ),
+    "abl_relabel_none": Method("ablation: no relabeling (encodings from collection)", {"train.relabel": "none"}),
 }
+
+#: the methods the suite's plan runs on every env (the default of benchmarks/suite.py)
+PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.same_training_as is None]
 
 #: suite env name -> preset
 ENVS: dict[str, str] = {
@@ -348,7 +360,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
     out: dict = {"envs": {}, "total_wall_clock_s": 0.0, "stale": stale}
     if plan:
         walls = {e: {m: [r["wall_clock_s"] for r in rs] for m, rs in ms.items()} for e, ms in per.items()}
-        out["coverage"] = coverage(walls, list(METHODS))
+        out["coverage"] = coverage(walls, PLANNED_METHODS)
     for env, methods in per.items():
         rows = {}
         for method, results in methods.items():
@@ -361,6 +373,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
                 rows[name] = {
                     "label": m.label + (" — own protocol (exploration episodes)" if name.endswith("_protocol") else ""),
                     "equivariant": m.equivariant,
+                    "same_training_as": m.same_training_as,
                     "seeds": sorted(r["seed"] for r in results),
                     "test": split_aggregate(results, t_key),
                     "ood": split_aggregate(results, o_key),
