@@ -73,6 +73,22 @@ def eval_step(model, x):
     return step
 
 
+class _MinimalC2Linear(nn.Module):
+    """The least work a per-forward expansion can do for C2 regular copies: W's block for a copy
+    pair is [[a, b], [b, a]], built by one flip and one stack, with an invariant bias by a view.
+    Timing it shows how much of the C2 training ratio any autograd-expanded layer pays."""
+
+    def __init__(self, copies_in: int, copies_out: int) -> None:
+        super().__init__()
+        self.coef = nn.Parameter(torch.randn(copies_out, copies_in, 2) / (2 * copies_in) ** 0.5)
+        self.bias = nn.Parameter(torch.zeros(copies_out))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        c_out, c_in, _ = self.coef.shape
+        w = torch.stack([self.coef, self.coef.flip(-1)], dim=1).view(2 * c_out, 2 * c_in)
+        return nn.functional.linear(x, w, self.bias[:, None].expand(c_out, 2).reshape(-1))
+
+
 def bench_group(name: str, group, repeats: int) -> dict:
     reg = Representation.regular(group)
     hidden = regular_hidden(group, WIDTH)
@@ -90,6 +106,16 @@ def bench_group(name: str, group, repeats: int) -> dict:
     eq.train()
     plain.train()
     row["mlp_train"] = paired(train_step(eq, x), train_step(plain, x), repeats, 20)
+    if group.order == 2:
+        c_in, c_hidden = rin.dim // 2, hidden.dim // 2
+        floor = nn.Sequential(
+            _MinimalC2Linear(c_in, c_hidden),
+            nn.ReLU(),
+            _MinimalC2Linear(c_hidden, c_hidden),
+            nn.ReLU(),
+            _MinimalC2Linear(c_hidden, c_in),
+        )
+        row["mlp_train_minimal_c2"] = paired(train_step(floor, x), train_step(plain, x), repeats, 20)
     eq.eval()
     plain.eval()
     row["mlp_eval"] = paired(eval_step(eq, x), eval_step(plain, x), repeats, 50)
@@ -147,6 +173,13 @@ def main(argv=None) -> int:
         vals = f"{r['param_ratio']:.3f} | {vals}"
         label = f"{r['group']} ({r['copies']} regular copies)"
         print(f"| {label} | {r['width']} | {vals} | {r['basis_build_ms_per_layer']:.1f} |")
+    for r in rows:
+        if "mlp_train_minimal_c2" in r:
+            m = r["mlp_train_minimal_c2"]
+            print(
+                f"\n{r['group']} MLP training with the least work an autograd expansion can do (one flip, one "
+                f"stack): {m['ratio']:.3f} [{m['ratio_min']:.2f}, {m['ratio_max']:.2f}] x plain"
+            )
     return 0
 
 
