@@ -313,8 +313,19 @@ def test_family_aggregate_splits_scores_by_each_seeds_families():
     assert list(fam) == ["goal", "velocity"]
     assert fam["goal"]["iqm"] == 1.0 and fam["goal"]["tasks"] == 3
     assert fam["velocity"]["tasks"] == 2 and fam["velocity"]["min"] == 0.0
+    # the per-family table of RESULTS.md: one line per method and family, lowest task score kept
+    row = {"label": "STABLE", "equivariant": True, "seeds": [0, 1], "test": {}, "ood": {}, "env_steps": 10}
+    row |= {"families": {"test": fam, "ood": fam}, "wall_clock_s_total": 2.0, "wall_clock_s_mean": 1.0}
+    block = {"methods": {"stable": row}, "comparison": {"decided": False, "reason": "-"}, "declared_group_order": 2}
+    md = results_markdown({"total_wall_clock_s": 2.0, "envs": {"toy1d-multi": block}})
+    assert "| STABLE | goal | 1.000 [1.000, 1.000] | 1.000 [1.000, 1.000] | 3 (1.0) | 3 (1.0) |" in md
+    assert f"| STABLE | velocity | {fam['velocity']['iqm']:.3f} [" in md and "| 2 (0.0) | 2 (0.0) |" in md
     # one result without families (written before they were kept): no family table at all
     assert family_aggregate([*results, {"test": {"task_scores": [0.5]}}], "test") == {}
+    block["methods"]["stable"] = {**row, "families": {"test": {}, "ood": {}}}
+    assert "Per task family" in md and "Per task family" not in results_markdown(
+        {"total_wall_clock_s": 2.0, "envs": {"toy1d": block}}
+    )
     # a schedule of tasks (non-stationary) has no single family
     sched = TaskSchedule((Task(0, np.array([2.0]), "goal"), Task(1, np.array([0.5]), "velocity")))
     assert task_families([sched]) is None
