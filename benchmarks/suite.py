@@ -9,6 +9,10 @@ benchmarks/RESULTS.md are rewritten from every result on disk.
         [--set train.epochs=20 ...] [--shard 0/2] [--aggregate-only]
         [--adopt toy1d/stable=runs/bench_toy1d/declared]
 
+Without --envs, --methods or --seeds, the whole plan (every planned method, each env's planned
+seeds): ``python benchmarks/suite.py --shard 0/2`` and ``--shard 1/2``, one per core, run what is
+missing of it.
+
 ``--adopt ENV/METHOD=DIR`` reuses the finished runs DIR/seed<S> (of benchmarks/toy1d.py, say)
 as those jobs' runs when their configs equal the jobs' configs key by key; it refuses otherwise.
 """
@@ -20,8 +24,18 @@ import sys
 from pathlib import Path
 
 from stable_metarl.config import parse_overrides
+from stable_metarl.eval.coverage import PLANNED_SEEDS
 from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import ENVS, METHODS, PLANNED_METHODS, adopt_run, aggregate, run_suite, write_env_report
+from stable_metarl.eval.suite import (
+    ENVS,
+    METHODS,
+    PLANNED_METHODS,
+    adopt_run,
+    aggregate,
+    is_suite_results,
+    run_suite,
+    write_env_report,
+)
 from stable_metarl.utils.io import atomic_write_text
 
 HERE = Path(__file__).parent
@@ -31,7 +45,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", nargs="+", default=list(ENVS), choices=list(ENVS))
     parser.add_argument("--methods", nargs="+", default=PLANNED_METHODS, choices=list(METHODS))
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--seeds", type=int, nargs="+", default=None, help="default: each env's planned seeds")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--shard", default="0/1", help="k/n: run jobs k, k+n, k+2n, ...")
     parser.add_argument("--results", type=Path, default=HERE / "results" / "suite")
@@ -50,7 +64,7 @@ def main(argv=None) -> int:
     for item in args.adopt:
         job, _, source = item.partition("=")
         env, _, method = job.partition("/")
-        for seed in args.seeds:
+        for seed in args.seeds if args.seeds is not None else range(PLANNED_SEEDS[env]):
             src = Path(source) / f"seed{seed}"
             dest = args.runs / env / method / f"seed{seed}"
             if src.exists() and not dest.exists():
@@ -66,9 +80,7 @@ def main(argv=None) -> int:
             overrides=overrides,
             shard=(k, n),
         )
-    # the plan's coverage and the staleness check belong to the suite's own results; a pilot's
-    # folder is a record of runs, some of them made with configs the suite no longer runs
-    own = args.results.resolve() == (HERE / "results" / "suite").resolve()
+    own = is_suite_results(args.results)
     suite = aggregate(args.results, plan=own, drop_stale=own)
     atomic_write_text(args.markdown, results_markdown(suite))
     print(f"wrote {args.results.parent / 'suite.json'} and {args.markdown}")

@@ -12,7 +12,7 @@ from stable_metarl.algorithms.stable import Experiment, train
 from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
-from stable_metarl.eval.coverage import coverage
+from stable_metarl.eval.coverage import PLANNED_SEEDS, coverage
 from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci_ragged
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.eval.results_markdown import results_markdown
@@ -24,6 +24,7 @@ from stable_metarl.eval.suite import (
     config_differences,
     declared_group_order,
     family_aggregate,
+    is_suite_results,
     job_config,
     ood_comparison,
     run_suite,
@@ -101,6 +102,21 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
 
 
 METHODS_COMPARED = ("stable", "abl_relabel_batch")
+
+
+def test_the_suites_own_results_are_told_from_a_pilots_by_their_folder(tmp_path):
+    assert is_suite_results(tmp_path / "main" / "benchmarks" / "results" / "suite")
+    assert is_suite_results(tmp_path / "results" / "pilots" / ".." / "suite")
+    assert not is_suite_results(tmp_path / "results" / "suite_pilots" / "multi_sac_symlog")
+    assert not is_suite_results(tmp_path / "suite")
+
+
+def test_without_seeds_the_suite_runs_each_envs_planned_seeds(tmp_path, monkeypatch):
+    monkeypatch.setitem(PLANNED_SEEDS, "toy1d", 1)
+    log = []
+    kw = {"results_dir": tmp_path / "results" / "suite", "runs_dir": tmp_path / "runs", "overrides": TINY}
+    run_suite(["toy1d"], ["stable"], None, **kw, log=log.append)
+    assert [x.split(":")[0] for x in log] == ["run  toy1d/stable/seed0", "done toy1d/stable/seed0"]
 
 
 def test_relabel_per_batch_is_tabled_beside_stable_with_the_same_scores_but_outside_the_plan(tmp_path):

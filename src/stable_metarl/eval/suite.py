@@ -27,7 +27,7 @@ from stable_metarl.config import (
 )
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
-from stable_metarl.eval.coverage import coverage
+from stable_metarl.eval.coverage import PLANNED_SEEDS, coverage
 from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci, stratified_bootstrap_ci_ragged
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.utils.io import atomic_write_text
@@ -243,7 +243,7 @@ def adopt_run(env: str, method: str, seed: int, source: Path, *, runs_dir: Path,
 def run_suite(
     envs: list[str],
     methods: list[str],
-    seeds: list[int],
+    seeds: list[int] | None,
     *,
     results_dir: Path,
     runs_dir: Path,
@@ -252,12 +252,13 @@ def run_suite(
     log=print,
 ) -> list[dict]:
     """Run every missing job of this shard (jobs[k::n]); existing result files are skipped.
+    ``seeds=None``: each env's planned seeds (0 .. PLANNED_SEEDS[env] - 1).
 
     A result (or a killed run) made with another config than the job's raises ValueError
     naming the keys, so that a changed preset never mixes old and new runs in one table.
     """
     overrides = overrides or {}
-    jobs = [(e, m, s) for e in envs for m in methods for s in seeds]
+    jobs = [(e, m, s) for e in envs for m in methods for s in (range(PLANNED_SEEDS[e]) if seeds is None else seeds)]
     for e, m, s in jobs:
         job_config(e, m, s, overrides)  # every bad name or override fails before any training
     k, n = shard
@@ -398,6 +399,13 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
         }
     atomic_write_text(results_dir.parent / "suite.json", json.dumps(out, indent=2))
     return out
+
+
+def is_suite_results(results_dir: Path) -> bool:
+    """The plan's coverage and the staleness check belong to the suite's own results, a folder
+    results/suite (also when a worktree's copy of benchmarks/suite.py writes into main's); a
+    pilot's folder is a record of runs, some made with configs the suite no longer runs."""
+    return Path(results_dir).resolve().parts[-2:] == ("results", "suite")
 
 
 def stored_overrides(result: dict) -> dict:
