@@ -4,7 +4,10 @@ Writes benchmarks/results/layers.json and prints a table. Equivariant and plain 
 timed alternately, ``--repeats`` times; a ratio (equivariant / plain) is the median of the
 per-repeat ratios, shown with their min and max.
 
-    python benchmarks/bench_layers.py [--repeats 7]
+    python benchmarks/bench_layers.py [--repeats 7] [--threads 2 1]
+
+Each row is measured at every thread count given (default: all cores, then 1, which is how the
+suite trains: one single-threaded run per core).
 """
 
 from __future__ import annotations
@@ -145,13 +148,24 @@ def _cpu_model() -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--threads",
+        type=int,
+        nargs="+",
+        default=[torch.get_num_threads(), 1],
+        help="torch threads per measurement (default: all cores, then 1, as the suite trains one run per core)",
+    )
     args = parser.parse_args(argv)
-    torch.manual_seed(0)
-    rows = [bench_group("D4", dihedral(4), args.repeats), bench_group("C2", cyclic(2), args.repeats)]
+    by_threads = {}
+    for threads in dict.fromkeys(args.threads):
+        torch.set_num_threads(threads)
+        torch.manual_seed(0)
+        by_threads[threads] = [bench_group("D4", dihedral(4), args.repeats), bench_group("C2", cyclic(2), args.repeats)]
+    rows = by_threads[args.threads[0]]
     out = {
         "batch": BATCH,
         "repeats": args.repeats,
-        "torch_threads": torch.get_num_threads(),
+        "torch_threads": args.threads[0],
         "cpu_count": os.cpu_count(),
         "torch": torch.__version__,
         # the ratios move with the machine: the plain GEMMs speed up with the vector unit, the
@@ -160,26 +174,31 @@ def main(argv=None) -> int:
         "cpu": _cpu_model(),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "rows": rows,
+        # the plain GEMMs use every thread, the expansions' small ops hardly gain from a second
+        "rows_by_threads": {str(t): r for t, r in by_threads.items()},
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     tmp = RESULTS.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(out, indent=2))
     os.replace(tmp, RESULTS)
     cols = ["mlp_eval", "mlp_train", "gru_eval", "gru_train"]
-    print(f"| group | units | param_ratio | {' | '.join(c + ' ratio [min, max]' for c in cols)} | basis ms/layer |")
-    print("|" + "---|" * (len(cols) + 4))
-    for r in rows:
-        vals = " | ".join(f"{r[c]['ratio']:.3f} [{r[c]['ratio_min']:.2f}, {r[c]['ratio_max']:.2f}]" for c in cols)
-        vals = f"{r['param_ratio']:.3f} | {vals}"
-        label = f"{r['group']} ({r['copies']} regular copies)"
-        print(f"| {label} | {r['width']} | {vals} | {r['basis_build_ms_per_layer']:.1f} |")
-    for r in rows:
-        if "mlp_train_minimal_c2" in r:
-            m = r["mlp_train_minimal_c2"]
-            print(
-                f"\n{r['group']} MLP training with the least work an autograd expansion can do (one flip, one "
-                f"stack): {m['ratio']:.3f} [{m['ratio_min']:.2f}, {m['ratio_max']:.2f}] x plain"
-            )
+    heads = " | ".join(c + " ratio [min, max]" for c in cols)
+    print(f"| group | units | threads | param_ratio | {heads} | basis ms/layer |")
+    print("|" + "---|" * (len(cols) + 5))
+    for threads, rs in by_threads.items():
+        for r in rs:
+            vals = " | ".join(f"{r[c]['ratio']:.3f} [{r[c]['ratio_min']:.2f}, {r[c]['ratio_max']:.2f}]" for c in cols)
+            vals = f"{r['param_ratio']:.3f} | {vals}"
+            label = f"{r['group']} ({r['copies']} regular copies)"
+            print(f"| {label} | {r['width']} | {threads} | {vals} | {r['basis_build_ms_per_layer']:.1f} |")
+    for threads, rs in by_threads.items():
+        for r in rs:
+            if "mlp_train_minimal_c2" in r:
+                m = r["mlp_train_minimal_c2"]
+                print(
+                    f"{r['group']} MLP training, {threads} thread(s), with the least work an autograd expansion can do "
+                    f"(one flip, one stack): {m['ratio']:.3f} [{m['ratio_min']:.2f}, {m['ratio_max']:.2f}] x plain"
+                )
     return 0
 
 
