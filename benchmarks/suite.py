@@ -10,8 +10,10 @@ benchmarks/RESULTS.md are rewritten from every result on disk.
         [--adopt toy1d/stable=runs/bench_toy1d/declared]
 
 Without --envs, --methods or --seeds, the whole plan (every planned method, each env's planned
-seeds): ``python benchmarks/suite.py --shard 0/2`` and ``--shard 1/2``, one per core, run what is
-missing of it.
+seeds). Workers claim each job before running it (``<run dir>.claim``), so the same command
+started once per core (``taskset -c K python benchmarks/suite.py --set train.threads=1``) runs
+what is missing of the plan, each worker taking the next free job; a dead worker's job is taken
+over and resumes from its checkpoint. ``--shard k/n`` still splits a job list up front.
 
 ``--adopt ENV/METHOD=DIR`` reuses the finished runs DIR/seed<S> (of benchmarks/toy1d.py, say)
 as those jobs' runs when their configs equal the jobs' configs key by key; it refuses otherwise.

@@ -66,6 +66,7 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     kw = {"results_dir": results, "runs_dir": runs, "overrides": TINY, "log": log.append}
     run_suite(["toy1d"], ["stable", "pearl"], [0, 1], **kw)
     assert sum(x.startswith("done") for x in log) == 4
+    assert not list(runs.rglob("*.claim*"))  # every claim released, no temporary file left
     assert (killed / "metrics.jsonl").read_text().splitlines()[0] == first_epoch
     r = json.loads((results / "toy1d" / "pearl" / "seed0.json").read_text())
     assert len(r["ood"]["task_scores"]) == 4 and len(r["ood_protocol"]["task_scores"]) == 4

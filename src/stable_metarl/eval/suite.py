@@ -27,6 +27,7 @@ from stable_metarl.config import (
 )
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
+from stable_metarl.eval.claims import claim_job, release_job
 from stable_metarl.eval.coverage import PLANNED_SEEDS, coverage
 from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci, stratified_bootstrap_ci_ragged
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
@@ -252,7 +253,9 @@ def run_suite(
     log=print,
 ) -> list[dict]:
     """Run every missing job of this shard (jobs[k::n]); existing result files are skipped.
-    ``seeds=None``: each env's planned seeds (0 .. PLANNED_SEEDS[env] - 1).
+    ``seeds=None``: each env's planned seeds (0 .. PLANNED_SEEDS[env] - 1). A job claimed by
+    another live worker is skipped (``stable_metarl.eval.claims``), so that several workers can
+    run the same command, each taking the next free job, instead of splitting it by --shard.
 
     A result (or a killed run) made with another config than the job's raises ValueError
     naming the keys, so that a changed preset never mixes old and new runs in one table.
@@ -273,8 +276,18 @@ def run_suite(
                 check_stale(f"result {path}", saved, job_config(e, m, s, overrides))
                 log(f"skip {e}/{m}/seed{s}: result on disk")
             continue
-        log(f"run  {e}/{m}/seed{s}")
-        r = run_job(e, m, s, results_dir=results_dir, runs_dir=runs_dir, overrides=overrides)
+        claim = Path(runs_dir) / e / m / f"seed{s}.claim"
+        if not claim_job(claim):
+            log(f"skip {e}/{m}/seed{s}: another worker is running it")
+            continue
+        try:
+            if path.exists():  # finished by another worker since this one looked
+                log(f"skip {e}/{m}/seed{s}: result on disk")
+                continue
+            log(f"run  {e}/{m}/seed{s}")
+            r = run_job(e, m, s, results_dir=results_dir, runs_dir=runs_dir, overrides=overrides)
+        finally:
+            release_job(claim)
         # the IQM too: one task whose oracle barely beats standing still can swing the mean by 40
         t, o = r["test"], r["ood"]
         log(
