@@ -6,13 +6,13 @@ import socket
 import subprocess
 import sys
 
-from stable_metarl.eval.claims import claim_job, held_by_other, release_job
+from stable_metarl.eval.claims import _boot_id, _start_time, claim_job, held_by_other, release_job
 from stable_metarl.eval.suite import run_suite
 
 
-def write_claim(path, host, pid):
+def write_claim(path, host, pid, **extra):
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"host": host, "pid": pid}))
+    path.write_text(json.dumps({"host": host, "boot": _boot_id(), "pid": pid, "start": _start_time(pid), **extra}))
 
 
 def dead_pid() -> int:
@@ -35,6 +35,11 @@ def test_a_claim_is_exclusive_to_a_live_worker_and_taken_over_from_a_dead_one(tm
 
     write_claim(claim, "another-host", dead_pid())  # cannot be checked from here: held
     assert not claim_job(claim)
+
+    write_claim(claim, socket.gethostname(), 1, start="-1")  # pid 1 now, but not the process that claimed
+    assert not held_by_other(claim)
+    write_claim(claim, socket.gethostname(), 1, boot="an earlier boot")  # the machine restarted since
+    assert not held_by_other(claim)
 
     write_claim(claim, socket.gethostname(), dead_pid())  # its worker died: take it over
     assert claim_job(claim)
