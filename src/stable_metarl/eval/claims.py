@@ -4,8 +4,8 @@ A worker that is about to run a job creates ``<run dir>.claim`` exclusively, hol
 boot, process id and start time, and removes it when the job's result is written. Another worker
 skips a job whose claim names a live process on its own host, and takes over one whose process
 has died (or whose machine has restarted since): the job then resumes from the dead worker's last
-checkpoint. A claim from another host cannot be
-checked and counts as held (remove it by hand if that host is gone).
+checkpoint. A claim from another host cannot be checked and counts as held (remove it by hand if
+that host is gone).
 """
 
 from __future__ import annotations
