@@ -1,0 +1,84 @@
+"""Does a finished PEARL run's policy use its task variable z?
+
+PEARL's own protocol (exploration episodes, then the posterior mean) is run on the run's test
+and OOD tasks, and the scored episode is repeated with z taken from another task's posterior
+(each task gets the next one's) and with z = 0 (the prior mean). A policy that reads z scores
+lower with the wrong one; one that ignores it scores the same. Also reported: how far apart the
+tasks' posterior means are (their spread over the mean posterior std) and, on 1-D toy envs, the
+correlation of each latent dimension with the target. Writes --out (JSON) if given.
+
+    python benchmarks/pearl_probe.py RUN_DIR [RUN_DIR ...] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stable_metarl.algorithms.pearl import context_sums, pearl_rollout
+from stable_metarl.algorithms.stable import load_experiment
+from stable_metarl.eval.evaluator import rollout_results
+from stable_metarl.eval.metrics import iqm
+from stable_metarl.utils.io import atomic_write_text
+
+
+def probe_run(run_dir: Path) -> dict:
+    torch.manual_seed(0)
+    exp = load_experiment(run_dir)
+    if exp.cfg.train.algorithm != "pearl":
+        raise ValueError(f"{run_dir}: train.algorithm={exp.cfg.train.algorithm!r}, expected 'pearl'")
+    agent, n = exp.agent, exp.cfg.pearl.latent_dim
+    out = {"run_dir": str(run_dir), "splits": {}}
+    for split, tasks in exp.eval_tasks.items():
+        env = exp.env.batched(len(tasks))
+        ctx = (torch.zeros(len(tasks), n), torch.zeros(len(tasks), n))
+        for _ in range(exp.cfg.pearl.exploration_episodes):  # as PearlExperiment.evaluate
+            z = ctx[1] / (1.0 + ctx[0]) + (1.0 / (1.0 + ctx[0])).sqrt() * torch.randn(len(tasks), n)
+            w, wm = context_sums(agent, pearl_rollout(agent, env, tasks, deterministic=True, z=z))
+            ctx = (ctx[0] + w, ctx[1] + wm)
+        z = ctx[1] / (1.0 + ctx[0])
+        variants = {"own z": z, "next task's z": z.roll(1, dims=0), "z = 0": torch.zeros_like(z)}
+        scores = {}
+        for name, zv in variants.items():
+            r = rollout_results(exp.env, tasks, pearl_rollout(agent, env, tasks, deterministic=True, z=zv))
+            scores[name] = {"iqm": iqm(np.asarray(r["scores"])), "mean": r["score"]}
+        std = (1.0 / (1.0 + ctx[0])).sqrt()
+        targets = np.array([np.asarray(t.target, dtype=np.float64).ravel()[0] for t in tasks])
+        corr = [float(np.corrcoef(z[:, d].numpy(), targets)[0, 1]) for d in range(n)]
+        out["splits"][split] = {
+            "scores": scores,
+            "z_spread_over_posterior_std": float(z.std(0).mean() / std.mean()),
+            "corr_z_target": corr,
+        }
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dirs", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args(argv)
+    runs = []
+    for run_dir in args.run_dirs:
+        r = probe_run(run_dir)
+        runs.append(r)
+        for split, s in r["splits"].items():
+            cells = "  ".join(f"{k}: IQM {v['iqm']:.3f}" for k, v in s["scores"].items())
+            corr = ", ".join(f"{c:+.2f}" for c in s["corr_z_target"])
+            print(
+                f"{run_dir} {split}: {cells}  | z spread / posterior std {s['z_spread_over_posterior_std']:.2f}"
+                f"  corr(z_d, target) [{corr}]"
+            )
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(args.out, json.dumps({"runs": runs}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
