@@ -5,7 +5,8 @@ and OOD tasks, and the scored episode is repeated with z taken from another task
 (each task gets the next one's) and with z = 0 (the prior mean). A policy that reads z scores
 lower with the wrong one; one that ignores it scores the same. Also reported: how far apart the
 tasks' posterior means are (their spread over the mean posterior std) and, on 1-D toy envs, the
-correlation of each latent dimension with the target. Writes --out (JSON) if given.
+correlation of each latent dimension with the target; and the two losses that train the encoder
+(the critic's and the weighted KL, from the run's metrics). Writes --out (JSON) if given.
 
     python benchmarks/pearl_probe.py RUN_DIR [RUN_DIR ...] [--out FILE]
 """
@@ -55,6 +56,14 @@ def probe_run(run_dir: Path) -> dict:
             "z_spread_over_posterior_std": float(z.std(0).mean() / std.mean()),
             "corr_z_target": corr,
         }
+    # the two losses that train PEARL's encoder, over the run's last 10 epochs
+    rows = [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    rows = [r for r in rows if "pearl/kl" in r][-10:]
+    out["critic_loss"] = float(np.mean([r["sac/critic_loss"] for r in rows]))
+    # pearl/kl is per task; the loss sums it over the meta-batch
+    out["weighted_kl"] = (
+        float(np.mean([r["pearl/kl"] for r in rows])) * exp.cfg.pearl.kl_weight * exp.cfg.pearl.meta_batch
+    )
     return out
 
 
@@ -67,6 +76,7 @@ def main(argv=None) -> int:
     for run_dir in args.run_dirs:
         r = probe_run(run_dir)
         runs.append(r)
+        print(f"{run_dir}: critic loss {r['critic_loss']:.3f}, weighted KL {r['weighted_kl']:.3f} (last 10 epochs)")
         for split, s in r["splits"].items():
             cells = "  ".join(f"{k}: IQM {v['iqm']:.3f}" for k, v in s["scores"].items())
             corr = ", ".join(f"{c:+.2f}" for c in s["corr_z_target"])
