@@ -9,7 +9,7 @@ import yaml
 
 from stable_metarl.algorithms.stable import Experiment, TrainingDiverged, load_experiment, train
 from stable_metarl.cli import main
-from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides
+from stable_metarl.config import PRESET_DIR, ConfigError, ExperimentConfig, apply_overrides, load_preset
 
 TINY = {
     "encoder.hidden": 8,
@@ -320,3 +320,11 @@ def test_oracle_trains_no_encoder_but_its_policy():
     assert all(torch.equal(a, b) for a, b in zip(before, exp.agent.encoder.parameters(), strict=True))
     assert not all(torch.equal(a, b) for a, b in zip(policy_before, exp.agent.policy.parameters(), strict=True))
     assert exp.sac_updates > 0 and np.isfinite(record["eval/test_score"])
+
+
+@pytest.mark.parametrize("preset", sorted(p.stem for p in PRESET_DIR.glob("*.yaml")))
+def test_every_shipped_preset_loads_and_names_a_registered_env(preset):
+    from stable_metarl.envs import ENV_IDS
+
+    cfg = load_preset(preset)
+    assert cfg.env.name in ENV_IDS

@@ -5,7 +5,7 @@ from stable_metarl.envs.conformance import ConformanceReport, check_symmetry
 from stable_metarl.envs.nonstationary import NonStationaryEnv, TaskSchedule
 from stable_metarl.envs.registry import ENV_IDS, make_env, register_envs
 from stable_metarl.envs.task import SPLITS, EnvSymmetry, Task
-from stable_metarl.envs.toy import Toy1D, Toy1DMulti, Toy2D, ToyMetaEnv
+from stable_metarl.envs.toy import Toy1D, Toy1DMulti, Toy1DVelocity, Toy2D, ToyMetaEnv
 
 register_envs()
 
@@ -20,6 +20,7 @@ __all__ = [
     "TaskSchedule",
     "Toy1D",
     "Toy1DMulti",
+    "Toy1DVelocity",
     "Toy2D",
     "ToyMetaEnv",
     "check_symmetry",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 from stable_metarl.envs.nonstationary import NonStationaryEnv
-from stable_metarl.envs.toy import Toy1D, Toy1DMulti, Toy2D
+from stable_metarl.envs.toy import Toy1D, Toy1DMulti, Toy1DVelocity, Toy2D
 
 
 def _toy1d_nonstationary(**kwargs):
@@ -27,6 +27,7 @@ _FACTORIES = {
     "toy2d-c4": ("stable_metarl/Toy2D-C4-v0", lambda **kw: Toy2D("C4", **kw)),
     "toy2d-d4": ("stable_metarl/Toy2D-D4-v0", lambda **kw: Toy2D("D4", **kw)),
     "toy1d-multi": ("stable_metarl/Toy1DMulti-v0", Toy1DMulti),
+    "toy1d-velocity": ("stable_metarl/Toy1DVelocity-v0", Toy1DVelocity),
     "toy1d-nonstationary": ("stable_metarl/Toy1DNonStationary-v0", _toy1d_nonstationary),
     "cheetah-vel": ("stable_metarl/CheetahVel-v0", _mujoco("CheetahVel")),
     "cheetah-dir": ("stable_metarl/CheetahDir-v0", _mujoco("CheetahDir")),

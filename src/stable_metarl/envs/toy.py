@@ -176,6 +176,13 @@ class Toy1DMulti(ToyMetaEnv):
         return cyclic(2)
 
 
+class Toy1DVelocity(Toy1DMulti):
+    """Toy1D-multi's velocity family alone: move at v in (0, 1] for train/test, mirrored for OOD.
+    It separates what makes that family hard from what sharing one agent with goals costs."""
+
+    families = (VELOCITY,)
+
+
 class Toy2D(ToyMetaEnv):
     """Goals in the disc of radius 10; C4 trains in one quadrant, D4 in one octant; OOD elsewhere."""
 
