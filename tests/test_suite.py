@@ -2,6 +2,7 @@
 re-adaptation after task changes, channel separation, and the ablation networks."""
 
 import json
+import shutil
 from types import SimpleNamespace
 
 import numpy as np
@@ -99,7 +100,14 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     assert "1 stale results are left out" in results_markdown(suite)
     assert aggregate(results, plan=False, drop_stale=False)["envs"]["toy1d"]["methods"]["pearl"]["seeds"] == [0, 1]
     report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
-    assert "| toy1d | STABLE | 0 |" in report and "| toy1d | PEARL | 1 |" in report
+    assert "| toy1d | STABLE (equivariant) | 0 |" in report and "| toy1d | PEARL | 1 |" in report
+    assert "Trajectories and encodings: STABLE (equivariant), seed 0" in report
+    # the curves come from the result files: a deleted run directory loses nothing but the trajectories
+    for seed in (0, 1):
+        shutil.rmtree(runs / "toy1d" / "stable" / f"seed{seed}")
+    report = (write_env_report(results, "toy1d", tmp_path / "figures2") / "report.md").read_text()
+    assert "| toy1d | STABLE (equivariant) | 1 |" in report and "Trajectories and encodings: PEARL, seed 0" in report
+    assert (tmp_path / "figures2" / "score_vs_epoch.png").stat().st_size > 0
 
 
 METHODS_COMPARED = ("stable", "abl_relabel_batch")

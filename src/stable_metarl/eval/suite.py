@@ -463,10 +463,18 @@ def ood_comparison(rows: dict) -> dict:
 
 
 def write_env_report(results_dir: Path, env: str, out_dir: Path) -> Path:
-    """``report`` over every finished run of one env: learning curves per method with seed bands,
-    and the trajectories and encodings of STABLE's first seed (or the first run there is)."""
-    from stable_metarl.viz.report import write_report
+    """The report of one env's results: learning curves per method with seed bands, and the
+    trajectories and encodings of STABLE's first seed (or the first run still on disk)."""
+    from stable_metarl.viz.report import write_results_report
 
     results = [json.loads(p.read_text()) for p in sorted((Path(results_dir) / env).glob("*/seed*.json"))]
-    results.sort(key=lambda r: (r["method"] != "stable", r["method"], r["seed"]))
-    return write_report([r["run_dir"] for r in results], out_dir)
+    # STABLE first, then what computes the same (its stand-in for trajectories when its runs are gone)
+    results.sort(
+        key=lambda r: (
+            r["method"] != "stable",
+            METHODS[r["method"]].same_training_as != "stable",
+            r["method"],
+            r["seed"],
+        )
+    )
+    return write_results_report(results, {name: m.label for name, m in METHODS.items()}, out_dir)

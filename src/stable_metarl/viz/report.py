@@ -78,6 +78,64 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
     return lines, figs
 
 
+def result_records(result: dict) -> list[dict]:
+    """A suite result's evaluation curves as the metric records learning curves are drawn from."""
+    epochs = result["eval_epochs"]
+    per_epoch = result["env_steps"] / max(epochs[-1], 1) if epochs else 0.0
+    records = [{"epoch": e, "env_steps": e * per_epoch} for e in epochs]
+    for split in ("test", "ood"):
+        for metric, key in (("score", "curve"), ("return", "return_curve")):
+            for rec, value in zip(records, result[split].get(key) or [], strict=False):
+                rec[f"eval/{split}_{metric}"] = value
+    return records
+
+
+def write_results_report(results: list[dict], labels: dict[str, str], out_dir: str | Path) -> Path:
+    """The suite's per-env report from its result files: learning curves per method with seed bands
+    (the curves are kept in the results, so a deleted run directory loses nothing there), a table of
+    every seed, and the trajectories and encodings of the first result whose run directory is still
+    on disk (STABLE's first seed when it is)."""
+    out = Path(out_dir)
+    groups: dict[str, list[list[dict]]] = {}
+    for r in results:
+        groups.setdefault(labels.get(r["method"], r["method"]), []).append(result_records(r))
+    figs = [
+        plots.learning_curves(groups, out / "score_vs_epoch.png", "epoch"),
+        plots.learning_curves(groups, out / "score_vs_env_steps.png", "env_steps"),
+    ]
+    lines = [
+        "# Report",
+        "",
+        "| env | method | seed | test final | OOD final | test stability | wall clock s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        cells = " | ".join(
+            f"{r[k].get(m, float('nan')):.3f}" for k, m in (("test", "final"), ("ood", "final"), ("test", "stability"))
+        )
+        lines.append(
+            f"| {r['env']} | {labels.get(r['method'], r['method'])} | {r['seed']} | {cells} | {r['wall_clock_s']:.0f} |"
+        )
+    on_disk = [r for r in results if (Path(r["run_dir"]) / "summary.json").exists()]
+    if on_disk:
+        from stable_metarl.algorithms.stable import load_experiment
+
+        first = on_disk[0]
+        exp = load_experiment(first["run_dir"])
+        _, rollouts = exp.evaluate()
+        figs.append(
+            plots.positions_vs_goals(rollouts, exp.eval_tasks, out / "positions_vs_goals.png", dt=_velocity_dt(exp.env))
+        )
+        figs.append(plots.encoding_over_episode(rollouts, exp.eval_tasks, out / "encoding.png"))
+        who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']} ({first['run_dir']})"
+        lines += ["", f"Trajectories and encodings: {who}, deterministic policy, zero-shot.", ""]
+    else:
+        lines += ["", "Trajectories and encodings: no result's run directory is on disk any more.", ""]
+    lines += [f"![{f.stem}]({f.name})" for f in figs]
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    return out
+
+
 def _sweep_section(sweep_dir: Path, out: Path) -> tuple[list[str], list[Path]]:
     summary = json.loads((sweep_dir / "sweep.json").read_text())
     fig = plots.sweep_results(summary, out / f"sweep_{sweep_dir.name}.png")
