@@ -110,9 +110,6 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     assert (tmp_path / "figures2" / "score_vs_epoch.png").stat().st_size > 0
 
 
-METHODS_COMPARED = ("stable", "abl_relabel_batch")
-
-
 def test_the_suites_own_results_are_told_from_a_pilots_by_their_folder(tmp_path):
     assert is_suite_results(tmp_path / "main" / "benchmarks" / "results" / "suite")
     assert is_suite_results(tmp_path / "results" / "pilots" / ".." / "suite")

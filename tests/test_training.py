@@ -150,8 +150,8 @@ def test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer(tmp_path, c
     """The encoder is fixed during the SAC steps, so encoding each batch on the fly (TIGR) gives
     the encodings the buffer relabel stored: on a short run every metric agrees bit for bit (on
     full Toy1D runs rounding differences appear after two SAC epochs, from the GRU's other batch
-    sizes). "none" keeps the
-    collector's older encodings and must differ (the control that shows the test can fail)."""
+    sizes). "none" keeps the collector's older encodings and must differ (the control that
+    shows the test can fail)."""
     runs = {}
     for mode in ("buffer", "batch", "none"):
         cfg = tiny_cfg(**{"encoder.context": context, "train.relabel": mode, "train.recon_steps": 10})

@@ -42,9 +42,20 @@ def _velocity_dt(env) -> float:
     return float(getattr(env, "step_size", None) or getattr(env, "dt", 1.0))
 
 
-def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]]:
+def _episode_figures(run_dir: str | Path, out: Path) -> list[Path]:
+    """Position against goal, and the encoding, over one zero-shot episode per task of a run."""
     from stable_metarl.algorithms.stable import load_experiment
 
+    exp = load_experiment(run_dir)
+    _, rollouts = exp.evaluate()
+    positions = out / "positions_vs_goals.png"
+    return [
+        plots.positions_vs_goals(rollouts, exp.eval_tasks, positions, dt=_velocity_dt(exp.env)),
+        plots.encoding_over_episode(rollouts, exp.eval_tasks, out / "encoding.png"),
+    ]
+
+
+def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]]:
     groups: dict[str, list[list[dict]]] = {}
     rows = []
     for rd in run_dirs:
@@ -55,11 +66,7 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
         plots.learning_curves(groups, out / "score_vs_epoch.png", "epoch"),
         plots.learning_curves(groups, out / "score_vs_env_steps.png", "env_steps"),
     ]
-    exp = load_experiment(run_dirs[0])
-    _, rollouts = exp.evaluate()
-    positions = out / "positions_vs_goals.png"
-    figs.append(plots.positions_vs_goals(rollouts, exp.eval_tasks, positions, dt=_velocity_dt(exp.env)))
-    figs.append(plots.encoding_over_episode(rollouts, exp.eval_tasks, out / "encoding.png"))
+    figs += _episode_figures(run_dirs[0], out)
     lines = [
         "| run | env | method | seed | test final | OOD final | test stability | test return | OOD return "
         "| wall clock s |",
@@ -118,15 +125,8 @@ def write_results_report(results: list[dict], labels: dict[str, str], out_dir: s
         )
     on_disk = [r for r in results if (Path(r["run_dir"]) / "summary.json").exists()]
     if on_disk:
-        from stable_metarl.algorithms.stable import load_experiment
-
         first = on_disk[0]
-        exp = load_experiment(first["run_dir"])
-        _, rollouts = exp.evaluate()
-        figs.append(
-            plots.positions_vs_goals(rollouts, exp.eval_tasks, out / "positions_vs_goals.png", dt=_velocity_dt(exp.env))
-        )
-        figs.append(plots.encoding_over_episode(rollouts, exp.eval_tasks, out / "encoding.png"))
+        figs += _episode_figures(first["run_dir"], out)
         who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']} ({first['run_dir']})"
         lines += ["", f"Trajectories and encodings: {who}, deterministic policy, zero-shot.", ""]
     else:
