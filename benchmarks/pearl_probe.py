@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.pearl import context_sums, pearl_rollout
+from stable_metarl.algorithms.pearl import pearl_rollout
 from stable_metarl.algorithms.stable import load_experiment
 from stable_metarl.eval.evaluator import rollout_results
 from stable_metarl.eval.metrics import iqm
@@ -37,18 +37,12 @@ def probe_run(run_dir: Path) -> dict:
     out = {"run_dir": str(run_dir), "splits": {}}
     for split, tasks in exp.eval_tasks.items():
         env = exp.env.batched(len(tasks))
-        ctx = (torch.zeros(len(tasks), n), torch.zeros(len(tasks), n))
-        for _ in range(exp.cfg.pearl.exploration_episodes):  # as PearlExperiment.evaluate
-            z = ctx[1] / (1.0 + ctx[0]) + (1.0 / (1.0 + ctx[0])).sqrt() * torch.randn(len(tasks), n)
-            w, wm = context_sums(agent, pearl_rollout(agent, env, tasks, deterministic=True, z=z))
-            ctx = (ctx[0] + w, ctx[1] + wm)
-        z = ctx[1] / (1.0 + ctx[0])
+        z, std = exp.explore(env, tasks)
         variants = {"own z": z, "next task's z": z.roll(1, dims=0), "z = 0": torch.zeros_like(z)}
         scores = {}
         for name, zv in variants.items():
             r = rollout_results(exp.env, tasks, pearl_rollout(agent, env, tasks, deterministic=True, z=zv))
             scores[name] = {"iqm": iqm(np.asarray(r["scores"])), "mean": r["score"]}
-        std = (1.0 / (1.0 + ctx[0])).sqrt()
         targets = np.array([np.asarray(t.target, dtype=np.float64).ravel()[0] for t in tasks])
         corr = [float(np.corrcoef(z[:, d].numpy(), targets)[0, 1]) for d in range(n)]
         out["splits"][split] = {

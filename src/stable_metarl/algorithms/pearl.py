@@ -256,21 +256,26 @@ class PearlExperiment:
         return stats
 
     # ------------------------------------------------------------------ evaluation
+    def explore(self, env, tasks) -> tuple[torch.Tensor, torch.Tensor]:
+        """PEARL's own protocol before the scored episode: ``pearl.exploration_episodes`` episodes,
+        each acting on a sample of the posterior so far. Returns the posterior (mean, std)."""
+        n = self.cfg.pearl.latent_dim
+        ctx = (torch.zeros(len(tasks), n), torch.zeros(len(tasks), n))
+        for _ in range(self.cfg.pearl.exploration_episodes):
+            z = ctx[1] / (1.0 + ctx[0])
+            z = z + (1.0 / (1.0 + ctx[0])).sqrt() * torch.randn(len(tasks), n)  # posterior sample
+            episode = pearl_rollout(self.agent, env, tasks, deterministic=True, z=z)
+            w, wm = context_sums(self.agent, episode)
+            ctx = (ctx[0] + w, ctx[1] + wm)
+        return ctx[1] / (1.0 + ctx[0]), (1.0 / (1.0 + ctx[0])).sqrt()
+
     def evaluate(self) -> tuple[dict, dict[str, Rollout]]:
         """Both protocols on test and OOD tasks; the rollouts returned are the zero-shot ones."""
         results, rollouts = {}, {}
         for split, tasks in self.eval_tasks.items():
             env = self.env.batched(len(tasks))
             zero_shot = pearl_rollout(self.agent, env, tasks, deterministic=True)
-            n = self.cfg.pearl.latent_dim
-            ctx = (torch.zeros(len(tasks), n), torch.zeros(len(tasks), n))
-            for _ in range(self.cfg.pearl.exploration_episodes):
-                z = ctx[1] / (1.0 + ctx[0])
-                z = z + (1.0 / (1.0 + ctx[0])).sqrt() * torch.randn(len(tasks), n)  # posterior sample
-                explore = pearl_rollout(self.agent, env, tasks, deterministic=True, z=z)
-                w, wm = context_sums(self.agent, explore)
-                ctx = (ctx[0] + w, ctx[1] + wm)
-            final_z = ctx[1] / (1.0 + ctx[0])
+            final_z, _ = self.explore(env, tasks)
             scored = pearl_rollout(self.agent, env, tasks, deterministic=True, z=final_z)
             results[split] = rollout_results(self.env, tasks, zero_shot)
             protocol = rollout_results(self.env, tasks, scored)
