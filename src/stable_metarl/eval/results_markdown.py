@@ -74,10 +74,8 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 lines += [
                     "",
                     f"{row['label']} is the same computation as {rows[row['same_training_as']]['label']} up "
-                    "to float rounding: the encoder is fixed during the SAC steps, so a batch encoded on the fly "
-                    "gets the encodings the buffer relabel stores (a test checks every metric of a short run; "
-                    "on full Toy1D runs the two agree for the first SAC epochs, then rounding differences "
-                    "grow). It is outside the plan; its runs on disk are tabled.",
+                    f"to float rounding: {row.get('why_same', '')}. It is outside the plan; its runs on disk "
+                    "are tabled.",
                 ]
         # a method's protocol row shares its runs: count each method's runs once
         env_wall = sum(r["wall_clock_s_total"] for name, r in rows.items() if not name.endswith("_protocol"))

@@ -42,6 +42,7 @@ class Method:
     #: a method that computes what another does, up to float rounding (a test checks it): outside
     #: the plan, since its seeds would rerun that method's; the runs it has are still tabled
     same_training_as: str | None = None
+    why_same: str = ""  #: why it computes the same, for RESULTS.md
 
 
 METHODS: dict[str, Method] = {
@@ -67,6 +68,9 @@ METHODS: dict[str, Method] = {
         {"train.relabel": "batch"},
         # tests/test_training.py::test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer
         same_training_as="stable",
+        why_same="the encoder is fixed during the SAC steps, so a batch encoded on the fly gets the encodings "
+        "the buffer relabel stores (a test checks every metric of a short run; on full Toy1D runs the two "
+        "agree for the first SAC epochs, then rounding differences grow)",
     ),
     "abl_relabel_none": Method("ablation: no relabeling (encodings from collection)", {"train.relabel": "none"}),
 }
@@ -388,6 +392,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
                     "label": m.label + (" — own protocol (exploration episodes)" if name.endswith("_protocol") else ""),
                     "equivariant": m.equivariant,
                     "same_training_as": m.same_training_as,
+                    "why_same": m.why_same,
                     "seeds": sorted(r["seed"] for r in results),
                     "test": split_aggregate(results, t_key),
                     "ood": split_aggregate(results, o_key),
