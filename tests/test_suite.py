@@ -84,6 +84,7 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
         assert row["seeds"] == [0, 1]
     md = results_markdown(suite)
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
+    assert md.count("PEARL: its KL weight is the reference's") == 1  # its caveat, once for both of its rows
     assert suite["coverage"]["envs"]["toy1d"]["methods"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
     pilot = aggregate(results, plan=False)  # a pilot's few runs are no plan's part
     assert "coverage" not in pilot and "Plan:" not in results_markdown(pilot)

@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from stable_metarl.cli import main
-from stable_metarl.config import ConfigError, load_preset
+from stable_metarl.config import ConfigError, apply_overrides, load_preset
 from stable_metarl.sweep.space import load_space
 
 optuna = pytest.importorskip("optuna")
@@ -92,6 +92,15 @@ def test_shipped_report_space_is_valid():
         "sac.hidden", "encoder.lr", "sac.target_entropy_factor", "train.eval_interval", "encoder.prior_sigma",
     ]  # fmt: skip
     assert all(len(p.grid_values()) == 3 for p in params)
+
+
+def test_shipped_pearl_kl_space_grids_the_kl_weight_around_the_reference_value():
+    from stable_metarl.sweep.space import resolve_space_path
+
+    cfg = apply_overrides(load_preset("toy1d"), {"train.algorithm": "pearl"})
+    (param,) = load_space(resolve_space_path("pearl_kl"), cfg)
+    assert param.key == "pearl.kl_weight"
+    assert cfg.pearl.kl_weight in param.grid_values()  # the reference's 0.1 is one of the points
 
 
 def test_sweep_writes_best_preset_that_train_accepts(tmp_path):

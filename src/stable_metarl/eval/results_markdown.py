@@ -77,6 +77,9 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                     f"to float rounding: {row.get('why_same', '')}. It is outside the plan; its runs on disk "
                     "are tabled.",
                 ]
+        for name, row in rows.items():
+            if row.get("caveat") and not name.endswith("_protocol"):  # once per method
+                lines += ["", f"{row['label']}: {row['caveat']}."]
         # a method's protocol row shares its runs: count each method's runs once
         env_wall = sum(r["wall_clock_s_total"] for name, r in rows.items() if not name.endswith("_protocol"))
         n_runs = sum(len(r["seeds"]) for name, r in rows.items() if not name.endswith("_protocol"))

@@ -43,12 +43,22 @@ class Method:
     #: the plan, since its seeds would rerun that method's; the runs it has are still tabled
     same_training_as: str | None = None
     why_same: str = ""  #: why it computes the same, for RESULTS.md
+    caveat: str = ""  #: what a reader must know to weigh this method's rows, printed under each table
 
 
 METHODS: dict[str, Method] = {
     "stable": Method("STABLE (equivariant)"),
     "tigr": Method("TIGR/CEMRL-style (trivial group)", {"env.group": "trivial"}, equivariant=False),
-    "pearl": Method("PEARL", {"train.algorithm": "pearl", "env.group": "trivial"}, equivariant=False),
+    "pearl": Method(
+        "PEARL",
+        {"train.algorithm": "pearl", "env.group": "trivial"},
+        equivariant=False,
+        caveat="its KL weight is the reference's (pearl.kl_weight=0.1), which goes with rewards scaled by 5; "
+        "this SAC scales them by 0.1, so the KL outweighs the critic loss that trains PEARL's encoder and "
+        "keeps its posterior wide (benchmarks/pearl_probe.py). These rows likely understate PEARL in "
+        "distribution: see the pilot with a smaller weight in benchmarks/results/suite_pilots/README.md, and "
+        "the sweep space pearl_kl that would pick one",
+    ),
     "oracle": Method(
         "Oracle SAC (true task, equivariant)", {"train.policy_input": "oracle", "train.symmetry_breaking": "none"}
     ),
@@ -393,6 +403,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
                     "equivariant": m.equivariant,
                     "same_training_as": m.same_training_as,
                     "why_same": m.why_same,
+                    "caveat": m.caveat,
                     "seeds": sorted(r["seed"] for r in results),
                     "test": split_aggregate(results, t_key),
                     "ood": split_aggregate(results, o_key),
