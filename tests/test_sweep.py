@@ -94,13 +94,13 @@ def test_shipped_report_space_is_valid():
     assert all(len(p.grid_values()) == 3 for p in params)
 
 
-def test_shipped_pearl_kl_space_grids_the_kl_weight_around_the_reference_value():
+def test_shipped_pearl_kl_space_grids_the_default_and_the_reference_kl_weight():
     from stable_metarl.sweep.space import resolve_space_path
 
     cfg = apply_overrides(load_preset("toy1d"), {"train.algorithm": "pearl"})
     (param,) = load_space(resolve_space_path("pearl_kl"), cfg)
     assert param.key == "pearl.kl_weight"
-    assert cfg.pearl.kl_weight in param.grid_values()  # the reference's 0.1 is one of the points
+    assert {cfg.pearl.kl_weight, 0.1} <= set(param.grid_values())
 
 
 def test_sweep_writes_best_preset_that_train_accepts(tmp_path):

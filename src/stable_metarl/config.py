@@ -112,7 +112,12 @@ class PearlConfig:
     hidden: int = 200  #: units per hidden layer of the per-transition encoder (reference: 200)
     layers: int = 3  #: hidden layers of the encoder (reference: 3)
     lr: float = 3e-4  #: encoder learning rate (reference: 3e-4)
-    kl_weight: float = 0.1  #: weight of the KL to N(0, I), summed over the meta-batch (reference: 0.1)
+    #: weight of the KL to N(0, I), summed over the meta-batch. The reference's 0.1 goes with its
+    #: rewards scaled by 5; this SAC scales them by 0.1, and at 0.1 the KL outweighs the critic loss
+    #: that trains the encoder 7-11x (benchmarks/pearl_probe.py). Toy1D pilots, seeds 0 and 1
+    #: (benchmarks/results/suite_pilots/README.md): 0.001, 0.004 and 0.016 score alike and far above
+    #: 0.1; 0.004 is the largest weight on that plateau
+    kl_weight: float = 0.004
     meta_batch: int = 16  #: tasks per SAC update, each with its own posterior (reference: 16)
     context_size: int = 64  #: transitions of a task that form its posterior in training
     #: share of collected episodes that act with z from the posterior of the task's stored data

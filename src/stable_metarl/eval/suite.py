@@ -18,6 +18,7 @@ import numpy as np
 
 from stable_metarl.config import (
     ExperimentConfig,
+    PearlConfig,
     apply_overrides,
     config_from_dict,
     flatten,
@@ -44,6 +45,7 @@ class Method:
     same_training_as: str | None = None
     why_same: str = ""  #: why it computes the same, for RESULTS.md
     caveat: str = ""  #: what a reader must know to weigh this method's rows, printed under each table
+    planned: bool = True  #: False: tabled where its runs exist, but the plan asks for no seeds of it
 
 
 METHODS: dict[str, Method] = {
@@ -53,11 +55,19 @@ METHODS: dict[str, Method] = {
         "PEARL",
         {"train.algorithm": "pearl", "env.group": "trivial"},
         equivariant=False,
-        caveat="its KL weight is the reference's (pearl.kl_weight=0.1), which goes with rewards scaled by 5; "
-        "this SAC scales them by 0.1, so the KL outweighs the critic loss that trains PEARL's encoder and "
-        "keeps its posterior wide (benchmarks/pearl_probe.py). These rows likely understate PEARL in "
-        "distribution: see the pilot with a smaller weight in benchmarks/results/suite_pilots/README.md, and "
-        "the sweep space pearl_kl that would pick one",
+        caveat=f"its KL weight (pearl.kl_weight={PearlConfig().kl_weight}) is not the reference's 0.1, which "
+        "goes with rewards "
+        "scaled by 5 where this SAC scales them by 0.1; it was picked by Toy1D pilots "
+        "(benchmarks/results/suite_pilots/README.md). The row with the reference's weight shows what it costs",
+    ),
+    "pearl_reference_kl": Method(
+        "PEARL, the reference's KL weight 0.1",
+        {"train.algorithm": "pearl", "env.group": "trivial", "pearl.kl_weight": 0.1},
+        equivariant=False,
+        planned=False,
+        caveat="the suite's PEARL until the weight was changed: its KL to N(0, I) outweighs the critic loss "
+        "that trains the encoder 7-11x and keeps the posterior wide (benchmarks/pearl_probe.py). It is "
+        "outside the plan; its runs on disk are tabled",
     ),
     "oracle": Method(
         "Oracle SAC (true task, equivariant)", {"train.policy_input": "oracle", "train.symmetry_breaking": "none"}
@@ -86,7 +96,7 @@ METHODS: dict[str, Method] = {
 }
 
 #: the methods the suite's plan runs on every env (the default of benchmarks/suite.py)
-PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.same_training_as is None]
+PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.planned and m.same_training_as is None]
 
 #: suite env name -> preset
 ENVS: dict[str, str] = {
