@@ -197,7 +197,7 @@ def test_a_result_or_run_made_with_another_config_is_refused(tmp_path):
 def test_a_key_counts_only_for_the_runs_that_read_it():
     """Old results lack train.grid_smoothing (read back as 0.0, CHANGED_DEFAULTS); that makes a
     grid run stale and leaves every other policy input's results valid. PEARL reads none of the
-    STABLE encoder's keys but its input scales."""
+    STABLE encoder's keys but its input scales, and no other method reads PEARL's."""
     old = {**TINY, "train.grid_smoothing": 0.0}
     for method, differs in (("stable", False), ("abl_belief", False), ("abl_grid", True)):
         have, want = job_config("toy1d", method, 0, old), job_config("toy1d", method, 0, TINY)
@@ -209,6 +209,10 @@ def test_a_key_counts_only_for_the_runs_that_read_it():
         assert key in config_differences(
             job_config("toy1d", "stable", 0, TINY), job_config("toy1d", "stable", 0, {**TINY, key: value})
         )
+    # and no other method reads PEARL's keys: a changed PEARL default leaves their results valid
+    for method, differs in (("stable", False), ("oracle", False), ("pearl", True)):
+        have, want = (job_config("toy1d", method, 0, {**TINY, "pearl.kl_weight": w}) for w in (0.1, 0.004))
+        assert ("pearl.kl_weight" in config_differences(have, want)) is differs, method
     # a change of the policy input itself is always a difference, with the grid's keys
     differ = config_differences(job_config("toy1d", "stable", 0, old), job_config("toy1d", "abl_grid", 0, TINY))
     assert {"train.policy_input", "train.grid_smoothing"} <= set(differ)

@@ -140,8 +140,11 @@ _PEARL_READS = {"encoder.state_input_scale", "encoder.reward_input_scale"}
 
 def _unread_keys(cfg: ExperimentConfig) -> set[str]:
     unread = set().union(*(keys for mode, keys in _POLICY_INPUT_KEYS.items() if cfg.train.policy_input != mode))
+    keys = flatten(cfg.to_dict())
     if cfg.train.algorithm == "pearl":  # a changed STABLE encoder leaves PEARL's results valid
-        unread |= {k for k in flatten(cfg.to_dict()) if k.startswith("encoder.")} - _PEARL_READS
+        unread |= {k for k in keys if k.startswith("encoder.")} - _PEARL_READS
+    else:  # and a changed PEARL default leaves every other method's (only algorithms/pearl.py reads them)
+        unread |= {k for k in keys if k.startswith("pearl.")}
     return unread
 
 
