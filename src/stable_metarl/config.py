@@ -115,8 +115,8 @@ class PearlConfig:
     #: weight of the KL to N(0, I), summed over the meta-batch. The reference's 0.1 goes with its
     #: rewards scaled by 5; this SAC scales them by 0.1, and at 0.1 the KL outweighs the critic loss
     #: that trains the encoder 7-11x (benchmarks/pearl_probe.py). Toy1D pilots, seeds 0 and 1
-    #: (benchmarks/results/suite_pilots/README.md): 0.001, 0.004 and 0.016 score alike and far above
-    #: 0.1; 0.004 is the largest weight on that plateau
+    #: (benchmarks/results/suite_pilots/README.md): 0.001 and 0.004 score alike, 0.016 a little
+    #: lower and 0.1 far lower; 0.004 is the largest weight as good as the best
     kl_weight: float = 0.004
     meta_batch: int = 16  #: tasks per SAC update, each with its own posterior (reference: 16)
     context_size: int = 64  #: transitions of a task that form its posterior in training
