@@ -55,10 +55,9 @@ METHODS: dict[str, Method] = {
         "PEARL",
         {"train.algorithm": "pearl", "env.group": "trivial"},
         equivariant=False,
-        caveat=f"its KL weight (pearl.kl_weight={PearlConfig().kl_weight}) is not the reference's 0.1, which "
-        "goes with rewards "
-        "scaled by 5 where this SAC scales them by 0.1; it was picked by Toy1D pilots "
-        "(benchmarks/results/suite_pilots/README.md). The row with the reference's weight shows what it costs",
+        caveat=f"its KL weight (pearl.kl_weight={PearlConfig().kl_weight}) is not the reference's 0.1, which goes "
+        "with rewards scaled by 5 where this SAC scales them by 0.1; Toy1D pilots picked it "
+        "(benchmarks/results/suite_pilots/README.md). The rows with the reference's weight show what it costs",
     ),
     "pearl_reference_kl": Method(
         "PEARL, the reference's KL weight 0.1",
