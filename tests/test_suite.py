@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from stable_metarl.algorithms.stable import Experiment, train
+from stable_metarl.config import PearlConfig
 from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
@@ -84,7 +85,8 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
         assert row["seeds"] == [0, 1]
     md = results_markdown(suite)
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
-    assert md.count("PEARL: its KL weight (pearl.kl_weight=0.004)") == 1  # its caveat, once for both of its rows
+    # its caveat, once for both of its rows
+    assert md.count(f"PEARL: its KL weight (pearl.kl_weight={PearlConfig().kl_weight})") == 1
     assert suite["coverage"]["envs"]["toy1d"]["methods"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
     pilot = aggregate(results, plan=False)  # a pilot's few runs are no plan's part
     assert "coverage" not in pilot and "Plan:" not in results_markdown(pilot)
@@ -138,12 +140,12 @@ def test_relabel_per_batch_is_tabled_beside_stable_with_the_same_scores_but_outs
     suite = aggregate(results)
     assert "abl_relabel_batch" not in suite["coverage"]["envs"]["toy1d"]["methods"]
     assert suite["envs"]["toy1d"]["methods"]["abl_relabel_batch"]["same_training_as"] == "stable"
-    assert "ablation: relabel per SAC batch is the same computation as STABLE (equivariant)" in results_markdown(suite)
+    md = results_markdown(suite)
+    assert "ablation: relabel per SAC batch is the same computation as STABLE (equivariant)" in md
+    assert md.count("It is outside the plan; its runs on disk are tabled.") == 1  # not said of STABLE
 
 
 def test_pearl_with_the_reference_kl_weight_is_a_method_outside_the_plan():
-    from stable_metarl.config import PearlConfig
-
     assert "pearl_reference_kl" not in PLANNED_METHODS and "pearl" in PLANNED_METHODS
     assert job_config("toy1d", "pearl_reference_kl", 0, {}).pearl.kl_weight == 0.1  # the reference's
     assert job_config("toy1d", "pearl", 0, {}).pearl.kl_weight == PearlConfig().kl_weight != 0.1

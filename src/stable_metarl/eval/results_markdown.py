@@ -69,17 +69,21 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 "cheetah-vel: undiscounted episode returns (no oracle to normalise by; higher is better); "
                 "stability is not defined for returns."
             )
-        for row in rows.values():
-            if row.get("same_training_as") in rows:
-                lines += [
-                    "",
-                    f"{row['label']} is the same computation as {rows[row['same_training_as']]['label']} up "
-                    f"to float rounding: {row.get('why_same', '')}. It is outside the plan; its runs on disk "
-                    "are tabled.",
-                ]
         for name, row in rows.items():
-            if row.get("caveat") and not name.endswith("_protocol"):  # once per method
-                lines += ["", f"{row['label']}: {row['caveat']}."]
+            if name.endswith("_protocol"):  # its method's runs, so its method's notes
+                continue
+            notes = []
+            if row.get("same_training_as") in rows:
+                same = rows[row["same_training_as"]]["label"]
+                notes.append(
+                    f"{row['label']} is the same computation as {same} up to float rounding: {row['why_same']}."
+                )
+            if row.get("caveat"):
+                notes.append(f"{row['label']}: {row['caveat']}.")
+            if notes and not row.get("in_plan", True):
+                notes[-1] += " It is outside the plan; its runs on disk are tabled."
+            for note in notes:
+                lines += ["", note]
         # a method's protocol row shares its runs: count each method's runs once
         env_wall = sum(r["wall_clock_s_total"] for name, r in rows.items() if not name.endswith("_protocol"))
         n_runs = sum(len(r["seeds"]) for name, r in rows.items() if not name.endswith("_protocol"))

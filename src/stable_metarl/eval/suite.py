@@ -47,6 +47,10 @@ class Method:
     caveat: str = ""  #: what a reader must know to weigh this method's rows, printed under each table
     planned: bool = True  #: False: tabled where its runs exist, but the plan asks for no seeds of it
 
+    @property
+    def in_plan(self) -> bool:
+        return self.planned and self.same_training_as is None
+
 
 METHODS: dict[str, Method] = {
     "stable": Method("STABLE (equivariant)"),
@@ -65,8 +69,7 @@ METHODS: dict[str, Method] = {
         equivariant=False,
         planned=False,
         caveat="the suite's PEARL until the weight was changed: its KL to N(0, I) outweighs the critic loss "
-        "that trains the encoder 7-11x and keeps the posterior wide (benchmarks/pearl_probe.py). It is "
-        "outside the plan; its runs on disk are tabled",
+        "that trains the encoder 7-11x and keeps the posterior wide (benchmarks/pearl_probe.py)",
     ),
     "oracle": Method(
         "Oracle SAC (true task, equivariant)", {"train.policy_input": "oracle", "train.symmetry_breaking": "none"}
@@ -95,7 +98,7 @@ METHODS: dict[str, Method] = {
 }
 
 #: the methods the suite's plan runs on every env (the default of benchmarks/suite.py)
-PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.planned and m.same_training_as is None]
+PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.in_plan]
 
 #: suite env name -> preset
 ENVS: dict[str, str] = {
@@ -416,6 +419,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
                     "same_training_as": m.same_training_as,
                     "why_same": m.why_same,
                     "caveat": m.caveat,
+                    "in_plan": m.in_plan,
                     "seeds": sorted(r["seed"] for r in results),
                     "test": split_aggregate(results, t_key),
                     "ood": split_aggregate(results, o_key),
