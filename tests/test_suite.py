@@ -111,6 +111,13 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     report = (write_env_report(results, "toy1d", tmp_path / "figures2") / "report.md").read_text()
     assert "| toy1d | STABLE (equivariant) | 1 |" in report and "Trajectories and encodings: PEARL, seed 0" in report
     assert (tmp_path / "figures2" / "score_vs_epoch.png").stat().st_size > 0
+    # redrawn where STABLE's figures are, with its runs gone: STABLE's are kept, not PEARL's drawn over them
+    encoding = (tmp_path / "figures" / "encoding.png").read_bytes()
+    for _ in range(2):  # the note is not repeated on a second redraw
+        report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
+        assert report.count("kept from an earlier report") == 1 and "PEARL, seed 0 (" not in report
+        assert "Trajectories and encodings: STABLE (equivariant), seed 0" in report
+    assert (tmp_path / "figures" / "encoding.png").read_bytes() == encoding
 
 
 def test_the_suites_own_results_are_told_from_a_pilots_by_their_folder(tmp_path):

@@ -100,6 +100,12 @@ METHODS: dict[str, Method] = {
 #: the methods the suite's plan runs on every env (the default of benchmarks/suite.py)
 PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.in_plan]
 
+#: the methods whose trajectories and encodings show STABLE's inference: its encoder and an
+#: equivariant policy acting on what it infers (the oracle is told the task)
+INFERRING_METHODS: set[str] = {
+    name for name, m in METHODS.items() if m.equivariant and m.overrides.get("train.policy_input") != "oracle"
+}
+
 #: suite env name -> preset
 ENVS: dict[str, str] = {
     "toy1d": "toy1d",
@@ -496,7 +502,8 @@ def ood_comparison(rows: dict) -> dict:
 
 def write_env_report(results_dir: Path, env: str, out_dir: Path) -> Path:
     """The report of one env's results: learning curves per method with seed bands, and the
-    trajectories and encodings of STABLE's first seed (or the first run still on disk)."""
+    trajectories and encodings of STABLE's first seed (or the first inferring run still on disk,
+    or an earlier report's, or any run's)."""
     from stable_metarl.viz.report import write_results_report
 
     results = [json.loads(p.read_text()) for p in sorted((Path(results_dir) / env).glob("*/seed*.json"))]
@@ -509,4 +516,5 @@ def write_env_report(results_dir: Path, env: str, out_dir: Path) -> Path:
             r["seed"],
         )
     )
-    return write_results_report(results, {name: m.label for name, m in METHODS.items()}, out_dir)
+    labels = {name: m.label for name, m in METHODS.items()}
+    return write_results_report(results, labels, out_dir, episode_methods=INFERRING_METHODS)

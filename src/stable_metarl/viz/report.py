@@ -97,11 +97,18 @@ def result_records(result: dict) -> list[dict]:
     return records
 
 
-def write_results_report(results: list[dict], labels: dict[str, str], out_dir: str | Path) -> Path:
+def write_results_report(
+    results: list[dict], labels: dict[str, str], out_dir: str | Path, episode_methods: set[str] | None = None
+) -> Path:
     """The suite's per-env report from its result files: learning curves per method with seed bands
     (the curves are kept in the results, so a deleted run directory loses nothing there), a table of
-    every seed, and the trajectories and encodings of the first result whose run directory is still
-    on disk (STABLE's first seed when it is)."""
+    every seed, and the trajectories and encodings of one run, in this order of preference:
+
+    1. the first result of a method in ``episode_methods`` (None: any) whose run directory is on disk;
+    2. the figures an earlier report in ``out_dir`` drew (their run directories are gone, as they are
+       on a fresh checkout), kept with the line that names their run;
+    3. the first result whose run directory is on disk.
+    """
     out = Path(out_dir)
     groups: dict[str, list[list[dict]]] = {}
     for r in results:
@@ -124,16 +131,37 @@ def write_results_report(results: list[dict], labels: dict[str, str], out_dir: s
             f"| {r['env']} | {labels.get(r['method'], r['method'])} | {r['seed']} | {cells} | {r['wall_clock_s']:.0f} |"
         )
     on_disk = [r for r in results if (Path(r["run_dir"]) / "summary.json").exists()]
-    if on_disk:
-        first = on_disk[0]
+    preferred = [r for r in on_disk if episode_methods is None or r["method"] in episode_methods]
+    earlier = _earlier_episode_figures(out)
+    if preferred or (on_disk and earlier is None):
+        first = (preferred or on_disk)[0]
         figs += _episode_figures(first["run_dir"], out)
         who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']} ({first['run_dir']})"
         lines += ["", f"Trajectories and encodings: {who}, deterministic policy, zero-shot.", ""]
+    elif earlier is not None:
+        line, kept = earlier
+        figs += kept
+        lines += ["", line.removesuffix(_KEPT) + _KEPT, ""]
     else:
         lines += ["", "Trajectories and encodings: no result's run directory is on disk any more.", ""]
     lines += [f"![{f.stem}]({f.name})" for f in figs]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     return out
+
+
+_KEPT = " (kept from an earlier report: its run directory is gone)"
+
+
+def _earlier_episode_figures(out: Path) -> tuple[str, list[Path]] | None:
+    """The line naming the run and the figures of an earlier report in ``out``, if it drew them."""
+    figs = [out / "positions_vs_goals.png", out / "encoding.png"]
+    report = out / "report.md"
+    if not report.exists() or not all(f.exists() for f in figs):
+        return None
+    for line in report.read_text().splitlines():
+        if line.startswith("Trajectories and encodings: ") and "(" in line:
+            return line, figs
+    return None
 
 
 def _sweep_section(sweep_dir: Path, out: Path) -> tuple[list[str], list[Path]]:
