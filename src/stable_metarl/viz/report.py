@@ -143,13 +143,14 @@ def write_results_report(
         figs += kept
         lines += ["", line.removesuffix(_KEPT) + _KEPT, ""]
     else:
-        lines += ["", "Trajectories and encodings: no result's run directory is on disk any more.", ""]
+        lines += ["", _NO_RUN, ""]
     lines += [f"![{f.stem}]({f.name})" for f in figs]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     return out
 
 
 _KEPT = " (kept from an earlier report: its run directory is gone)"
+_NO_RUN = "Trajectories and encodings: no result's run directory is on disk any more."
 
 
 def _earlier_episode_figures(out: Path) -> tuple[str, list[Path]] | None:
@@ -159,7 +160,7 @@ def _earlier_episode_figures(out: Path) -> tuple[str, list[Path]] | None:
     if not report.exists() or not all(f.exists() for f in figs):
         return None
     for line in report.read_text().splitlines():
-        if line.startswith("Trajectories and encodings: ") and "(" in line:
+        if line.startswith("Trajectories and encodings: ") and line != _NO_RUN:
             return line, figs
     return None
 
