@@ -118,6 +118,13 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
         assert report.count("kept from an earlier report") == 1 and "PEARL, seed 0 (" not in report
         assert "Trajectories and encodings: STABLE (equivariant), seed 0" in report
     assert (tmp_path / "figures" / "encoding.png").read_bytes() == encoding
+    # an ablation's run on disk ranks below STABLE's kept figures, above PEARL's drawn ones
+    run_suite(["toy1d"], ["abl_belief"], [0], **kw)
+    report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
+    assert "Trajectories and encodings: STABLE (equivariant), seed 0" in report and "kept from" in report
+    assert (tmp_path / "figures" / "encoding.png").read_bytes() == encoding
+    report = (write_env_report(results, "toy1d", tmp_path / "figures2") / "report.md").read_text()
+    assert f"Trajectories and encodings: {METHODS['abl_belief'].label}, seed 0 (" in report
 
 
 def test_the_suites_own_results_are_told_from_a_pilots_by_their_folder(tmp_path):

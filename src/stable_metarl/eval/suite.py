@@ -100,11 +100,13 @@ METHODS: dict[str, Method] = {
 #: the methods the suite's plan runs on every env (the default of benchmarks/suite.py)
 PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.in_plan]
 
-#: the methods whose trajectories and encodings show STABLE's inference: its encoder and an
-#: equivariant policy acting on what it infers (the oracle is told the task)
-INFERRING_METHODS: set[str] = {
-    name for name, m in METHODS.items() if m.equivariant and m.overrides.get("train.policy_input") != "oracle"
-}
+#: the methods whose trajectories and encodings show STABLE's inference (its encoder and an
+#: equivariant policy acting on what it infers; the oracle is told the task), most like STABLE
+#: first: STABLE, what trains exactly as it does, then the ablations
+INFERRING_METHODS: list[str] = sorted(
+    (name for name, m in METHODS.items() if m.equivariant and m.overrides.get("train.policy_input") != "oracle"),
+    key=lambda name: (name != "stable", METHODS[name].same_training_as != "stable"),
+)
 
 #: suite env name -> preset
 ENVS: dict[str, str] = {
@@ -502,8 +504,9 @@ def ood_comparison(rows: dict) -> dict:
 
 def write_env_report(results_dir: Path, env: str, out_dir: Path) -> Path:
     """The report of one env's results: learning curves per method with seed bands, and the
-    trajectories and encodings of STABLE's first seed (or the first inferring run still on disk,
-    or an earlier report's, or any run's)."""
+    trajectories and encodings of STABLE's first seed on disk. Without one: an earlier report's
+    figures if they show a method ranked higher in INFERRING_METHODS than any run on disk, else the
+    first run on disk of the best-ranked method (any method's, last)."""
     from stable_metarl.viz.report import write_results_report
 
     results = [json.loads(p.read_text()) for p in sorted((Path(results_dir) / env).glob("*/seed*.json"))]

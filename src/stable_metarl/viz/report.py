@@ -98,16 +98,17 @@ def result_records(result: dict) -> list[dict]:
 
 
 def write_results_report(
-    results: list[dict], labels: dict[str, str], out_dir: str | Path, episode_methods: set[str] | None = None
+    results: list[dict], labels: dict[str, str], out_dir: str | Path, episode_methods: list[str] | None = None
 ) -> Path:
     """The suite's per-env report from its result files: learning curves per method with seed bands
     (the curves are kept in the results, so a deleted run directory loses nothing there), a table of
-    every seed, and the trajectories and encodings of one run, in this order of preference:
+    every seed, and the trajectories and encodings of one run.
 
-    1. the first result of a method in ``episode_methods`` (None: any) whose run directory is on disk;
-    2. the figures an earlier report in ``out_dir`` drew (their run directories are gone, as they are
-       on a fresh checkout), kept with the line that names their run;
-    3. the first result whose run directory is on disk.
+    That run's method is ranked by ``episode_methods`` (most wanted first; a method not in it ranks
+    last; None: every method alike). The first result of the best-ranked method whose run directory
+    is on disk is drawn, unless an earlier report in ``out_dir`` drew a better-ranked method's run
+    (its directory gone, as on a fresh checkout): then its figures are kept, with the line that
+    names their run, so that a redraw never replaces STABLE's figures with an ablation's.
     """
     out = Path(out_dir)
     groups: dict[str, list[list[dict]]] = {}
@@ -130,16 +131,21 @@ def write_results_report(
         lines.append(
             f"| {r['env']} | {labels.get(r['method'], r['method'])} | {r['seed']} | {cells} | {r['wall_clock_s']:.0f} |"
         )
+    wanted = episode_methods or []
+
+    def rank(method: str | None) -> int:
+        return wanted.index(method) if method in wanted else len(wanted)
+
     on_disk = [r for r in results if (Path(r["run_dir"]) / "summary.json").exists()]
-    preferred = [r for r in on_disk if episode_methods is None or r["method"] in episode_methods]
-    earlier = _earlier_episode_figures(out)
-    if preferred or (on_disk and earlier is None):
-        first = (preferred or on_disk)[0]
+    on_disk.sort(key=lambda r: rank(r["method"]))  # stable sort: results' own order within a rank
+    earlier = _earlier_episode_figures(out, labels)
+    if on_disk and (earlier is None or rank(on_disk[0]["method"]) <= rank(earlier[2])):
+        first = on_disk[0]
         figs += _episode_figures(first["run_dir"], out)
         who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']} ({first['run_dir']})"
         lines += ["", f"Trajectories and encodings: {who}, deterministic policy, zero-shot.", ""]
     elif earlier is not None:
-        line, kept = earlier
+        line, kept, _ = earlier
         figs += kept
         lines += ["", line.removesuffix(_KEPT) + _KEPT, ""]
     else:
@@ -153,15 +159,19 @@ _KEPT = " (kept from an earlier report: its run directory is gone)"
 _NO_RUN = "Trajectories and encodings: no result's run directory is on disk any more."
 
 
-def _earlier_episode_figures(out: Path) -> tuple[str, list[Path]] | None:
-    """The line naming the run and the figures of an earlier report in ``out``, if it drew them."""
+def _earlier_episode_figures(out: Path, labels: dict[str, str]) -> tuple[str, list[Path], str | None] | None:
+    """The line naming the run, the figures and the run's method (None if no label matches) of an
+    earlier report in ``out``, if it drew them."""
     figs = [out / "positions_vs_goals.png", out / "encoding.png"]
     report = out / "report.md"
     if not report.exists() or not all(f.exists() for f in figs):
         return None
+    prefix = "Trajectories and encodings: "
     for line in report.read_text().splitlines():
-        if line.startswith("Trajectories and encodings: ") and line != _NO_RUN:
-            return line, figs
+        if line.startswith(prefix) and line != _NO_RUN:
+            named = line[len(prefix) :]
+            method = next((m for m, label in labels.items() if named.startswith(f"{label}, seed ")), None)
+            return line, figs, method
     return None
 
 
