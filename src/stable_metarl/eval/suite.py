@@ -100,12 +100,17 @@ METHODS: dict[str, Method] = {
 #: the methods the suite's plan runs on every env (the default of benchmarks/suite.py)
 PLANNED_METHODS: list[str] = [name for name, m in METHODS.items() if m.in_plan]
 
+
+def _stable_first(name: str) -> tuple[bool, bool]:
+    """Sort key: STABLE, then what trains exactly as it does, then the rest."""
+    return name != "stable", METHODS[name].same_training_as != "stable"
+
+
 #: the methods whose trajectories and encodings show STABLE's inference (its encoder and an
-#: equivariant policy acting on what it infers; the oracle is told the task), most like STABLE
-#: first: STABLE, what trains exactly as it does, then the ablations
+#: equivariant policy acting on what it infers; the oracle is told the task), most like STABLE first
 INFERRING_METHODS: list[str] = sorted(
     (name for name, m in METHODS.items() if m.equivariant and m.overrides.get("train.policy_input") != "oracle"),
-    key=lambda name: (name != "stable", METHODS[name].same_training_as != "stable"),
+    key=_stable_first,
 )
 
 #: suite env name -> preset
@@ -510,14 +515,6 @@ def write_env_report(results_dir: Path, env: str, out_dir: Path) -> Path:
     from stable_metarl.viz.report import write_results_report
 
     results = [json.loads(p.read_text()) for p in sorted((Path(results_dir) / env).glob("*/seed*.json"))]
-    # STABLE first, then what computes the same (its stand-in for trajectories when its runs are gone)
-    results.sort(
-        key=lambda r: (
-            r["method"] != "stable",
-            METHODS[r["method"]].same_training_as != "stable",
-            r["method"],
-            r["seed"],
-        )
-    )
+    results.sort(key=lambda r: (*_stable_first(r["method"]), r["method"], r["seed"]))  # the table's order
     labels = {name: m.label for name, m in METHODS.items()}
     return write_results_report(results, labels, out_dir, episode_methods=INFERRING_METHODS)
