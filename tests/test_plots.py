@@ -50,6 +50,10 @@ def test_learning_curves_fall_back_to_returns_without_scores(drawn, tmp_path):
     plots.learning_curves({"toy": [scored]}, tmp_path / "s.png")
     assert drawn[0].axes[0].get_ylabel().startswith("normalised score")
     np.testing.assert_allclose(drawn[0].axes[0].get_lines()[0].get_ydata(), [0.5, 0.5, 0.5])
+    assert [t.get_text() for t in drawn[0].axes[0].get_legend().get_texts()] == ["toy (1 seed)"]
+    drawn.clear()
+    plots.learning_curves({"toy": [scored, scored]}, tmp_path / "s2.png")
+    assert [t.get_text() for t in drawn[0].axes[0].get_legend().get_texts()] == ["toy (2 seeds)"]
 
 
 @pytest.mark.parametrize(

@@ -37,7 +37,7 @@ def learning_curves(runs: dict[str, list[list[dict]]], path: Path, x_key: str = 
             n = min(len(c) for c in curves)
             x = np.array([p[0] for p in curves[0][:n]])
             y = np.array([[p[1] for p in c[:n]] for c in curves])
-            ax.plot(x, y.mean(0), label=f"{label} ({len(curves)} seeds)")
+            ax.plot(x, y.mean(0), label=f"{label} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
             ax.fill_between(x, y.min(0), y.max(0), alpha=0.2)
         if metric == "score":
             ax.axhline(1.0, color="k", lw=0.5, ls="--")
