@@ -103,7 +103,7 @@ def bench_group(name: str, group, repeats: int) -> dict:
     build_ms = (time.perf_counter() - t) * 1e3 / 3  # three layers, first construction (no cache)
     plain = plain_mlp(rin.dim, WIDTH, rout.dim)
     x = torch.randn(BATCH, rin.dim)
-    row: dict = {"group": name, "order": group.order, "copies": hidden.blocks[0][1], "width": hidden.dim}
+    row: dict = {"group": name, "order": group.order, "copies": hidden.tile[1], "width": hidden.dim}
     row["param_ratio"] = sum(p.numel() for p in eq.parameters()) / sum(p.numel() for p in plain.parameters())
     row["basis_build_ms_per_layer"] = build_ms
     eq.train()

@@ -297,37 +297,40 @@ def test_elbo_equals_brute_force_sum(objective, symlog_rewards):
 
 def test_marginal_objective_corrects_a_confident_wrong_cluster():
     """With q(wrong) = 0.999 the ELBO's gradient on the logits nearly vanishes; the marginal
-    objective's does not, and points toward the component that explains the data."""
-    sp = spaces_for("toy1d-C2", channels=1)
-    dec = TransitionDecoder(sp, 16).double()
-    randomise(dec)
-    torch.manual_seed(2)
-    B, D = 1, 8
+    objective's does not, and points toward the component that explains the data. How much
+    larger it is depends on how much better that component fits under a given decoder, so
+    the claim is checked over 16 random decoders, not one draw."""
     from stable_metarl.inference import Posterior
 
-    s_, a_ = (torch.randn(B, D, 1, dtype=torch.float64) for _ in range(2))
+    sp = spaces_for("toy1d-C2", channels=1)
+    B, D, best = 1, 8, 0
     means = torch.tensor([-3.0, 3.0, 1.0, -1.0], dtype=torch.float64).reshape(1, 1, 4, 1)
     onehot = torch.ones(B, D, 1, dtype=torch.float64)
-    with torch.no_grad():  # the data are what component 0 predicts
-        s_next, r = dec(s_, a_, onehot, means[0, 0, 0].expand(B, D, 1))
-        errs = torch.stack(
-            [0.5 * ((dec(s_, a_, onehot, means[0, 0, k].expand(B, D, 1))[1] - r) ** 2).mean() for k in range(4)]
-        )
-    best = 0
-    assert errs[1:].min() > 0.05, "the components must be distinguishable"
-    tg = DecodeTargets(s_, a_, r, s_next, torch.ones(B, D, dtype=torch.bool))
-    grads = {}
-    for objective in ("elbo", "marginal"):
-        logits = torch.full((1, 1, 4), -4.0, dtype=torch.float64)
-        logits[0, 0, (best + 1) % 4] = 4.0  # confident in another component
-        logits.requires_grad_(True)
-        post = Posterior(torch.softmax(logits, -1), means, torch.full_like(means, 1e-4))
-        pm, pv = torch.zeros(1, 4, 1, dtype=torch.float64), torch.ones(1, 4, 1, dtype=torch.float64)
-        loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.0, beta_kl=0.0, objective=objective,
-                            noise=torch.zeros_like(means))  # fmt: skip
-        (grads[objective],) = torch.autograd.grad(loss, logits)
-    assert grads["marginal"][0, 0, best] < 0  # descent raises the best component
-    assert grads["marginal"][0, 0, best].abs() > 20 * grads["elbo"][0, 0, best].abs()
+    ratios = []
+    for seed in range(16):
+        dec = TransitionDecoder(sp, 16).double()
+        torch.manual_seed(seed)
+        with torch.no_grad():
+            for p in dec.parameters():
+                p.normal_(0.0, 0.5)
+        s_, a_ = (torch.randn(B, D, 1, dtype=torch.float64) for _ in range(2))
+        with torch.no_grad():  # the data are what component 0 predicts
+            s_next, r = dec(s_, a_, onehot, means[0, 0, best].expand(B, D, 1))
+        tg = DecodeTargets(s_, a_, r, s_next, torch.ones(B, D, dtype=torch.bool))
+        grads = {}
+        for objective in ("elbo", "marginal"):
+            logits = torch.full((1, 1, 4), -4.0, dtype=torch.float64)
+            logits[0, 0, (best + 1) % 4] = 4.0  # confident in another component
+            logits.requires_grad_(True)
+            post = Posterior(torch.softmax(logits, -1), means, torch.full_like(means, 1e-4))
+            pm, pv = torch.zeros(1, 4, 1, dtype=torch.float64), torch.ones(1, 4, 1, dtype=torch.float64)
+            loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.0, beta_kl=0.0, objective=objective,
+                                noise=torch.zeros_like(means))  # fmt: skip
+            (grads[objective],) = torch.autograd.grad(loss, logits)
+        assert grads["marginal"][0, 0, best] < 0, f"seed {seed}: descent must raise the best component"
+        ratios.append(float(grads["marginal"][0, 0, best].abs() / grads["elbo"][0, 0, best].abs()))
+    assert min(ratios) > 1.0, ratios
+    assert np.median(ratios) > 20.0, ratios
 
 
 def small_agent(**overrides):

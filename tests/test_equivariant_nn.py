@@ -23,8 +23,9 @@ def randomise(module: torch.nn.Module, scale: float = 1.0) -> None:
                 p.normal_(0.0, scale)
 
 
+@pytest.mark.parametrize("layout", ["field-major", "copy-major"])
 @pytest.mark.parametrize("name", GROUPS)
-def test_linear_and_mlp_equivariant_float64(name):
+def test_linear_and_mlp_equivariant_float64(name, layout):
     torch.manual_seed(0)
     group = GROUPS[name]()
     reps = reps_for(group)
@@ -34,7 +35,7 @@ def test_linear_and_mlp_equivariant_float64(name):
     randomise(lin)
     x = torch.randn(16, rin.dim, dtype=torch.float64)
     assert equivariance_error(lin, [rin], [rout], [x]) < 1e-10
-    hidden = regular_hidden(group, 24)
+    hidden = regular_hidden(group, 24, layout=layout)
     mlp = EquivariantMLP(rin, [hidden, hidden], rout).double()
     randomise(mlp)
     assert equivariance_error(mlp, [rin], [rout], [x]) < 1e-10
@@ -42,13 +43,14 @@ def test_linear_and_mlp_equivariant_float64(name):
     assert equivariance_error(mlp, [rin], [rout], [x]) < 1e-10
 
 
+@pytest.mark.parametrize("layout", ["field-major", "copy-major"])
 @pytest.mark.parametrize("name", GROUPS)
-def test_gru_and_heads_equivariant_float64(name):
+def test_gru_and_heads_equivariant_float64(name, layout):
     torch.manual_seed(1)
     group = GROUPS[name]()
     reps = reps_for(group)
     rin = reps["defining"] + reps["trivial"]
-    hidden = regular_hidden(group, 16)
+    hidden = regular_hidden(group, 16, layout=layout)
     gru = EquivariantGRU(rin, hidden).double()
     randomise(gru)
     x = torch.randn(5, 7, rin.dim, dtype=torch.float64)
@@ -72,6 +74,35 @@ def test_gru_and_heads_equivariant_float64(name):
     randomise(q)
     hh = torch.randn(2, 9, hidden.dim, dtype=torch.float64)
     assert equivariance_error(q, [hidden], [Representation.trivial(group)], [hh]) < 1e-10
+
+
+@pytest.mark.parametrize("name", ["C2", "D4", "S3"])
+def test_field_major_layers_are_the_copy_major_ones_with_units_permuted(name):
+    """Same coefficients, same network: the field-major MLP is the copy-major one with its hidden
+    units reordered (unit o*d + a -> a*n + o); and a layer built for one layout, checked
+    against the other's matrices, is not equivariant (the layout is not a no-op)."""
+    torch.manual_seed(5)
+    group = GROUPS[name]()
+    reps = reps_for(group)
+    rin, rout = reps["sum"], reps["defining"] + reps["trivial"]
+    copy_major = regular_hidden(group, 4 * group.order, layout="copy-major")
+    field_major = regular_hidden(group, 4 * group.order)
+    assert field_major.tile is not None and copy_major.tile is None
+    mlp_c = EquivariantMLP(rin, [copy_major, copy_major], rout).double()
+    mlp_f = EquivariantMLP(rin, [field_major, field_major], rout).double()
+    randomise(mlp_c)
+    mlp_f.load_state_dict(mlp_c.state_dict())  # the coefficients have the same shapes
+    x = torch.randn(11, rin.dim, dtype=torch.float64)
+    torch.testing.assert_close(mlp_f(x), mlp_c(x), rtol=1e-12, atol=1e-12)
+    n, d = 4, group.order
+    to_field = torch.tensor([(u % d) * n + u // d for u in range(n * d)])  # copy-major unit -> field-major
+    h_c = mlp_c.net[:2](x)
+    h_f = mlp_f.net[:2](x)
+    torch.testing.assert_close(h_f[:, to_field], h_c, rtol=1e-12, atol=1e-12)
+    lin = EquivariantLinear(rin, copy_major).double()
+    randomise(lin)
+    assert equivariance_error(lin, [rin], [copy_major], [x]) < 1e-10
+    assert equivariance_error(lin, [rin], [field_major], [x]) > 1e-2
 
 
 def test_float32_relative_and_after_optimizer_steps():
@@ -180,35 +211,78 @@ def test_non_permutation_hidden_rep_rejected():
 
 @pytest.mark.parametrize("name", ["C2", "D4", "C2xC3"])
 @pytest.mark.parametrize("ensemble", [None, 3])
-def test_expanded_weight_is_the_tiled_basis_combination(name, ensemble):
-    """Both expansion paths (gather for disjoint-support bases, matmul otherwise) give exactly
-    W[(o,a),(i,b)] = sum_r theta[o,i,r] B_r[a,b] for every block pair."""
+@pytest.mark.parametrize("layout", ["copy-major", "field-major"])
+def test_expanded_weight_is_the_tiled_basis_combination(name, ensemble, layout):
+    """Every expansion path (gather for disjoint-support bases, matmul otherwise, field-major)
+    gives exactly W[(o,a),(i,b)] = sum_r theta[o,i,r] B_r[a,b] for every block pair, with copy
+    o's component a at unit o*d + a (copy-major) or a*n + o (field-major)."""
     from stable_metarl.nn.basis import intertwiner_basis
     from stable_metarl.nn.linear import EquivariantWeight
 
     torch.manual_seed(0)
     group = GROUPS[name]()
     reps = reps_for(group)
-    hidden = regular_hidden(group, 3 * group.order)
-    for rin, rout in [(hidden, hidden), (reps["sum"], hidden), (hidden, reps["defining"])]:
+    hidden = regular_hidden(group, 3 * group.order, layout=layout)
+    # two field-major tiles side by side merge into one block of 2 outer copies
+    pairs = [(hidden, hidden), (reps["sum"], hidden), (hidden, reps["defining"]), (hidden + hidden, reps["sum"])]
+    for rin, rout in pairs:
         ew = EquivariantWeight(rin, rout, ensemble=ensemble).double()
         randomise(ew)
-        w, _ = ew()
+        w, b = ew()
         lead = () if ensemble is None else (ensemble,)
         expected = torch.zeros(*lead, rout.dim, rin.dim, dtype=torch.float64)
+        expected_bias = torch.zeros(*lead, rout.dim, dtype=torch.float64)
         row = 0
-        for j, (b_out, m_out) in enumerate(rout.blocks):
+        for j, (blk_out, mult_out) in enumerate(rout.blocks):
+            b_out, inner_out = blk_out.tile or (blk_out, 1)
+            rows = torch.arange(mult_out * blk_out.dim)
+            # unit (o1, a, o2) of this block holds copy o1 * inner + o2, component a
+            copy_out = (rows // blk_out.dim) * inner_out + rows % inner_out
+            comp_out = (rows % blk_out.dim) // inner_out
+            if hasattr(ew, f"bias_coef_{j}"):
+                inv = intertwiner_basis(Representation.trivial(group), b_out)[:, :, 0]
+                vec = getattr(ew, f"bias_coef_{j}") @ inv  # (..., copies, d)
+                expected_bias[..., row + rows] = vec[..., copy_out, comp_out]
             col = 0
-            for i, (b_in, m_in) in enumerate(rin.blocks):
+            for i, (blk_in, mult_in) in enumerate(rin.blocks):
+                b_in, inner_in = blk_in.tile or (blk_in, 1)
+                cols = torch.arange(mult_in * blk_in.dim)
+                copy_in = (cols // blk_in.dim) * inner_in + cols % inner_in
+                comp_in = (cols % blk_in.dim) // inner_in
                 basis = intertwiner_basis(b_in, b_out)
                 if basis.shape[0]:
-                    coef = getattr(ew, f"coef_{i}_{j}")
-                    blk = torch.einsum("...oir,rab->...oaib", coef, basis)
-                    expected[..., row : row + m_out * b_out.dim, col : col + m_in * b_in.dim] = blk.reshape(
-                        *lead, m_out * b_out.dim, m_in * b_in.dim
-                    )
-                col += m_in * b_in.dim
-            row += m_out * b_out.dim
+                    full = torch.einsum("...oir,rab->...oaib", getattr(ew, f"coef_{i}_{j}"), basis)
+                    blk = full[..., copy_out[:, None], comp_out[:, None], copy_in[None, :], comp_in[None, :]]
+                    expected[..., row + rows[:, None], col + cols[None, :]] = blk
+                col += mult_in * blk_in.dim
+            row += mult_out * blk_out.dim
         assert torch.allclose(w, expected, atol=1e-12, rtol=0)
-    if group.order < 4:
+        assert torch.allclose(b, expected_bias, atol=1e-12, rtol=0)
+    if group.order < 4 and layout == "copy-major":
         assert EquivariantWeight(hidden, hidden)._gather, "small regular -> regular blocks use the gather path"
+
+
+def test_copies_and_pickles_compute_with_their_own_parameters():
+    """A layer's expansion is planned once; a deep copy (SAC's target networks) or a pickled
+    copy must still read its own parameters, in training and in eval."""
+    import copy
+    import pickle
+
+    torch.manual_seed(6)
+    group = dihedral(4)
+    hidden = regular_hidden(group, 16)
+    rin = Representation.defining(group) + Representation.trivial(group)
+    mlp = EquivariantMLP(rin, [hidden], hidden)
+    x = torch.randn(5, rin.dim)
+    before = mlp(x).detach()  # plans built
+    for clone in (copy.deepcopy(mlp), pickle.loads(pickle.dumps(mlp))):
+        torch.testing.assert_close(clone(x), before)
+        with torch.no_grad():
+            for p in clone.parameters():
+                p.mul_(2.0)
+        for mode in (True, False):
+            mlp.train(mode)
+            clone.train(mode)
+            torch.testing.assert_close(mlp(x), before, msg="the original must not see the copy's parameters")
+            assert not torch.allclose(clone(x), before), "the copy must use its own parameters"
+        mlp.train()

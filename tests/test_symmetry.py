@@ -135,3 +135,24 @@ def test_abs_of_signed_permutation():
     assert a.is_permutation()
     with pytest.raises(ValueError, match="not monomial"):
         Representation.defining(cyclic(3)).abs()
+
+
+def test_field_major_copies_are_kron_with_identity_and_reject_bad_input():
+    g = dihedral(4)
+    reg = Representation.regular(g)
+    fm = reg.copies(3, layout="field-major")
+    np.testing.assert_array_equal(fm.matrices, np.stack([np.kron(m, np.eye(3)) for m in reg.matrices]))
+    assert fm.tile == (reg, 3) and fm.blocks == [(fm, 1)] and fm.is_permutation()
+    # the same representation as copy-major up to the permutation of units o*d + a -> a*n + o
+    cm = reg.copies(3)
+    perm = np.zeros((24, 24))
+    perm[[(u % 8) * 3 + u // 8 for u in range(24)], np.arange(24)] = 1.0
+    np.testing.assert_array_equal(fm.matrices @ perm, perm @ cm.matrices)
+    signed = Representation.defining(g)
+    assert signed.copies(2, layout="field-major").abs().tile[0].key == signed.abs().key
+    with pytest.raises(ValueError, match="layout='diagonal'.*'copy-major' or 'field-major'"):
+        reg.copies(2, layout="diagonal")
+    with pytest.raises(ValueError, match="expected an atomic representation"):
+        cm.copies(2, layout="field-major")
+    with pytest.raises(ValueError, match="expected an atomic representation"):
+        fm.copies(2, layout="field-major")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 from torch import nn
@@ -30,6 +31,11 @@ class EquivariantWeight(nn.Module):
     (d_out, d_in) pattern of basis values. This avoids the copy-major transpose, whose tiny
     contiguous runs (d_in floats) made it the most expensive op of a training step.
 
+    A field-major block (``rep.copies(n, layout="field-major")``, what ``regular_hidden``
+    gives) is tiled the same way over its n copies, with the basis solved on its base; the
+    block is then built as (d_out, d_in, m_out, m_in) and its copy axes moved inward, a copy
+    whose contiguous runs are m_in floats long instead of d_in.
+
     Expanded tensors are cached while parameters are unchanged and no graph is being built
     (eval, acting, target networks); in training they are rebuilt once per forward.
     """
@@ -48,156 +54,243 @@ class EquivariantWeight(nn.Module):
         self.ensemble = ensemble
         lead = () if ensemble is None else (ensemble,)
         self._pairs: list[tuple[int, int, str]] = []  # (in block, out block, param name)
+        fields_in, fields_out = _fields(rho_in), _fields(rho_out)
+        self._fields_in, self._fields_out = fields_in, fields_out
         # float64 bases live outside the buffer system so that .float()/.double() round trips
-        # never degrade them; they are cast per (device, dtype) on use.
+        # never degrade them; each plan casts them to its parameters' dtype and device.
         self._bases: dict[str, torch.Tensor] = {}
-        self._cast: dict[tuple, torch.Tensor] = {}
         # name -> (which r, value) per entry (a, b), and the value if it is the same everywhere
         self._gather: dict[str, tuple[torch.Tensor, torch.Tensor, float | None]] = {}
-        self._gather_index: dict[tuple, torch.Tensor] = {}
         # Match nn.Linear's entry variance 1/(3 fan_in) in expectation (SPEC §2: same scale).
         target_var = 1.0 / (3.0 * rho_in.dim)
-        for j, (b_out, m_out) in enumerate(rho_out.blocks):
-            for i, (b_in, m_in) in enumerate(rho_in.blocks):
+        for j, (b_out, outer_out, inner_out) in enumerate(fields_out):
+            for i, (b_in, outer_in, inner_in) in enumerate(fields_in):
                 basis = intertwiner_basis(b_in, b_out)
                 if basis.shape[0] == 0:
                     continue
                 name = f"{i}_{j}"
+                m_out, m_in = outer_out * inner_out, outer_in * inner_in
                 self._bases[name] = basis
                 sparse = _disjoint_support(basis)
                 # measured: the gather wins when the transpose's contiguous runs are short (C2's
                 # 2 floats), the matmul when they are long enough to copy fast (D4's 8)
-                if sparse is not None and b_in.dim < _GATHER_MAX_RUN:
+                copy_major = inner_in == inner_out == 1
+                if copy_major and sparse is not None and b_in.dim < _GATHER_MAX_RUN:
                     which, value = sparse
                     same = bool(torch.all(value == value.flatten()[0]))
                     self._gather[name] = (which, value, float(value.flatten()[0]) if same else None)
                 std = math.sqrt(target_var * b_out.dim * b_in.dim / basis.shape[0])
-                coef = torch.randn(*lead, m_out, m_in, basis.shape[0], dtype=torch.float64) * std
-                self.register_parameter(f"coef_{name}", nn.Parameter(coef.float()))
+                coef = (torch.randn(*lead, m_out, m_in, basis.shape[0], dtype=torch.float64) * std).float()
+                if inner_in > 1:
+                    # same shape and values, stored basis-major, so that the expansion reads it
+                    # as one contiguous (r, m_out m_in) operand (grads and optimiser state follow
+                    # a parameter's strides)
+                    coef = _stored_as(coef, (*range(len(lead)), -1, -3, -2))
+                self.register_parameter(f"coef_{name}", nn.Parameter(coef))
                 self._pairs.append((i, j, name))
         self._bias_blocks: list[tuple[int, str]] = []
         if bias:
-            for j, (b_out, m_out) in enumerate(rho_out.blocks):
+            for j, (b_out, outer_out, inner_out) in enumerate(fields_out):
+                m_out = outer_out * inner_out
                 inv = intertwiner_basis(Representation.trivial(b_out.group), b_out)[:, :, 0]
                 if inv.shape[0] == 0:
                     continue
                 self._bases[f"bias_{j}"] = inv
                 std = math.sqrt(target_var * b_out.dim / inv.shape[0])
-                coef = torch.randn(*lead, m_out, inv.shape[0], dtype=torch.float64) * std
-                self.register_parameter(f"bias_coef_{j}", nn.Parameter(coef.float()))
+                coef = (torch.randn(*lead, m_out, inv.shape[0], dtype=torch.float64) * std).float()
+                if inner_out > 1:
+                    coef = _stored_as(coef, (*range(len(lead)), -1, -2))  # read as (k, copies)
+                self.register_parameter(f"bias_coef_{j}", nn.Parameter(coef))
                 self._bias_blocks.append((j, f"bias_coef_{j}"))
         self.has_bias = bias
         self._cache: tuple[tuple, torch.Tensor, torch.Tensor | None] | None = None
+        self._plan: tuple[Callable[[dict], torch.Tensor], Callable[[dict], torch.Tensor | None]] | None = None
 
     # ------------------------------------------------------------------ expansion
-    def _basis(self, name: str, like: torch.Tensor, source: torch.Tensor | None = None) -> torch.Tensor:
-        key = (name, like.device, like.dtype)
-        out = self._cast.get(key)
-        if out is None:
-            out = (self._bases[name] if source is None else source).to(device=like.device, dtype=like.dtype)
-            self._cast[key] = out
-        return out
+    # Each block pair's expansion is planned once per dtype and device: a closure holding the
+    # cast bases, index tables and shapes, so that a training step runs only the tensor ops.
+    # At these sizes Python bookkeeping per call costs as much as the ops (bench_layers.py).
+    def _cast_like(self, t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+        return t.to(device=like.device, dtype=like.dtype)
 
-    def _flat_index(self, name: str, coef: torch.Tensor, which: torch.Tensor) -> torch.Tensor:
+    def _flat_index(self, coef: torch.Tensor, which: torch.Tensor) -> torch.Tensor:
         """Index into coef.flatten() of every entry of the block, in the ([E,] o, a, i, b) layout."""
-        key = (name, tuple(coef.shape), coef.device)
-        index = self._gather_index.get(key)
-        if index is None:
-            *lead, m_out, m_in, r = coef.shape
-            o = torch.arange(m_out)[:, None, None, None]
-            i = torch.arange(m_in)[None, None, :, None]
-            per_member = (o * m_in + i) * r + which[None, :, None, :]  # (m_out, d_out, m_in, d_in)
-            members = torch.arange(lead[0] if lead else 1).reshape(-1, 1, 1, 1, 1) * (m_out * m_in * r)
-            index = (members + per_member).reshape(*lead, -1).to(coef.device)
-            self._gather_index[key] = index
-        return index
+        *lead, m_out, m_in, r = coef.shape
+        o = torch.arange(m_out)[:, None, None, None]
+        i = torch.arange(m_in)[None, None, :, None]
+        per_member = (o * m_in + i) * r + which[None, :, None, :]  # (m_out, d_out, m_in, d_in)
+        members = torch.arange(lead[0] if lead else 1).reshape(-1, 1, 1, 1, 1) * (m_out * m_in * r)
+        return (members + per_member).reshape(*lead, -1).to(coef.device)
 
-    def _expand_weight(self) -> torch.Tensor:
-        lead = () if self.ensemble is None else (self.ensemble,)
-        ref = next(self.parameters(), None)
-        dtype = ref.dtype if ref is not None else torch.float32
-        device = ref.device if ref is not None else torch.device("cpu")
-        blocks_in = self.rho_in.blocks
-        blocks_out = self.rho_out.blocks
-        if len(blocks_in) == 1 and len(blocks_out) == 1 and self._pairs:
-            return self._pair_block(*self._pairs[0], lead)
-        grid: dict[tuple[int, int], torch.Tensor] = {}
-        for i, j, name in self._pairs:
-            grid[(i, j)] = self._pair_block(i, j, name, lead)
-        rows = []
-        for j, (b_out, m_out) in enumerate(blocks_out):
-            cols = []
-            for i, (b_in, m_in) in enumerate(blocks_in):
-                blk = grid.get((i, j))
-                if blk is None:
-                    blk = torch.zeros(*lead, m_out * b_out.dim, m_in * b_in.dim, dtype=dtype, device=device)
-                cols.append(blk)
-            rows.append(torch.cat(cols, dim=-1))
-        return torch.cat(rows, dim=-2)
-
-    def _pair_block(self, i: int, j: int, name: str, lead: tuple) -> torch.Tensor:
-        coef = getattr(self, f"coef_{name}")
+    def _pair_plan(self, i: int, j: int, name: str, lead: tuple) -> Callable[[torch.Tensor], torch.Tensor]:
+        coef = self._parameters[f"coef_{name}"]
         m_out, m_in, r = coef.shape[-3:]
+        basis = self._bases[name]
+        d_out, d_in = basis.shape[1], basis.shape[2]
+        shape = (*lead, m_out * d_out, m_in * d_in)
         if name in self._gather:
             which, value, uniform = self._gather[name]
-            d_out, d_in = which.shape
-            index = self._flat_index(name, coef, which)
-            # one value (orbit indicators of equal size): scale the coefficients, d_out d_in / r
-            # times fewer entries than the block, the same op count
-            src = coef * uniform if uniform is not None else coef
+            index = self._flat_index(coef, which)
+            flat_index, index_shape = index.reshape(-1), index.shape
             # index_select: its backward (index_add_) is ~2.7x faster on CPU than take's (put_)
-            w = src.reshape(-1).index_select(0, index.reshape(-1)).view(index.shape)
-            if uniform is None:  # a contiguous full-size pattern: a broadcast over (.., 2, .., 2) views is slow
-                pattern = value[None, :, None, :].expand(m_out, d_out, m_in, d_in).reshape(-1)
-                w = w * self._basis(f"gather_{name}", coef, pattern)  # broadcasts over the ensemble axis
-            return w.view(*lead, m_out * d_out, m_in * d_in)
-        basis = self._basis(name, coef)
-        d_out, d_in = basis.shape[1], basis.shape[2]
-        # one matmul (m_out m_in, r) @ (r, d_out d_in), then the copy-major layout
-        flat = coef.reshape(*lead, m_out * m_in, r) @ basis.reshape(r, d_out * d_in)
-        return flat.view(*lead, m_out, m_in, d_out, d_in).transpose(-3, -2).reshape(*lead, m_out * d_out, m_in * d_in)
+            if uniform is not None:
+                # one value (orbit indicators of equal size): scale the coefficients, d_out d_in / r
+                # times fewer entries than the block, the same op count
+                return lambda c: (c * uniform).reshape(-1).index_select(0, flat_index).view(shape)
+            # a contiguous full-size pattern: a broadcast over (.., 2, .., 2) views is slow
+            pattern = self._cast_like(value[None, :, None, :].expand(m_out, d_out, m_in, d_in).reshape(-1), coef)
+            return lambda c: (c.reshape(-1).index_select(0, flat_index).view(index_shape) * pattern).view(shape)
+        _, outer_out, inner_out = self._fields_out[j]
+        _, outer_in, inner_in = self._fields_in[i]
+        n = len(lead)
+        if inner_in == 1:
+            # one matmul (m_out m_in, r) @ (r, d_out d_in), then copy o = o1 * inner_out + o2
+            # to unit (o1, a, o2): runs of d_in floats stay contiguous
+            b = self._cast_like(basis.reshape(r, d_out * d_in), coef)
+            mm = (*lead, m_out * m_in, r)
+            if inner_out == 1:  # copy-major both sides
+                grid = (*lead, m_out, m_in, d_out, d_in)
+                return lambda c: (c.reshape(mm) @ b).view(grid).transpose(-3, -2).reshape(shape)
+            grid = (*lead, outer_out, inner_out, m_in, d_out, d_in)
+            order = (*range(n), n, n + 3, n + 1, n + 2, n + 4)
+            return lambda c: (c.reshape(mm) @ b).view(grid).permute(order).reshape(shape)
+        # field-major input: (d_out d_in, r) @ (r, m_out m_in) keeps runs of the input's inner
+        # copies contiguous; the coefficients are stored basis-major, so the operand is a view
+        bt = self._cast_like(basis.reshape(r, d_out * d_in).t().contiguous(), coef)
+        mm = (*lead, r, m_out * m_in)
+        grid = (*lead, d_out, d_in, outer_out, inner_out, outer_in, inner_in)
+        order = (*range(n), n + 2, n, n + 3, n + 4, n + 1, n + 5)
+        return lambda c: (bt @ c.movedim(-1, -3).reshape(mm)).view(grid).permute(order).reshape(shape)
 
-    def _expand_bias(self) -> torch.Tensor | None:
-        if not self.has_bias:
-            return None
+    def _bias_plan(self, j: int, lead: tuple) -> Callable[[torch.Tensor], torch.Tensor]:
+        coef = self._parameters[f"bias_coef_{j}"]
+        b_out, outer, inner = self._fields_out[j]
+        basis = self._cast_like(self._bases[f"bias_{j}"], coef)  # (k, d)
+        size = (*lead, outer * inner * b_out.dim)
+        if inner == 1:
+            return lambda c: (c @ basis).reshape(size)  # ([E,] copies, d), copy-major
+        # field-major: copy o = o1 * inner + o2 sits at unit (o1, a, o2); (d, k) @ (k, copies)
+        # lays out a single tile without a copy (the coefficients are stored transposed)
+        bt = basis.t().contiguous()
+        if not lead and outer == 1:
+            return lambda c: F.linear(bt, c).view(-1)  # one call: bt @ c.T
+        grid = (*lead, b_out.dim, outer, inner)
+        return lambda c: (bt @ c.transpose(-1, -2)).view(grid).transpose(-3, -2).reshape(size)
+
+    def _build_plan(self) -> tuple[Callable[[dict], torch.Tensor], Callable[[dict], torch.Tensor | None]]:
+        """(weight(params), bias(params)); parameters are passed in, never captured, so that a
+        copied module can never compute with its original's parameters."""
         lead = () if self.ensemble is None else (self.ensemble,)
-        ref = next(self.parameters(), None)
-        dtype = ref.dtype if ref is not None else torch.float32
-        device = ref.device if ref is not None else torch.device("cpu")
-        if len(self.rho_out.blocks) == 1 and self._bias_blocks:
-            coef = getattr(self, self._bias_blocks[0][1])
-            return (coef @ self._basis("bias_0", coef)).reshape(*lead, self.rho_out.dim)
-        have = dict(self._bias_blocks)
-        parts = []
-        for j, (b_out, m_out) in enumerate(self.rho_out.blocks):
-            if j in have:
-                coef = getattr(self, have[j])
-                basis = self._basis(f"bias_{j}", coef)
-                parts.append((coef @ basis).reshape(*lead, m_out * b_out.dim))
-            else:
-                parts.append(torch.zeros(*lead, m_out * b_out.dim, dtype=dtype, device=device))
-        return torch.cat(parts, dim=-1)
+        ref = next(iter(self._parameters.values()), None)
+        dtype, device = (ref.dtype, ref.device) if ref is not None else (torch.float32, torch.device("cpu"))
+        pairs = [(i, j, f"coef_{name}", self._pair_plan(i, j, name, lead)) for i, j, name in self._pairs]
+        biases = {j: (key, self._bias_plan(j, lead)) for j, key in self._bias_blocks}
+        fields_in, fields_out = self._fields_in, self._fields_out
+        if len(self.rho_in.blocks) == 1 and len(self.rho_out.blocks) == 1 and pairs:
+            _, _, wkey, wplan = pairs[0]
+
+            def weight(params: dict) -> torch.Tensor:
+                return wplan(params[wkey])
+        else:
+            blocks = {(i, j): (key, plan) for i, j, key, plan in pairs}
+
+            def weight(params: dict) -> torch.Tensor:
+                rows = []
+                for j, (b_out, outer_out, inner_out) in enumerate(fields_out):
+                    cols = []
+                    for i, (b_in, outer_in, inner_in) in enumerate(fields_in):
+                        if (i, j) in blocks:
+                            pkey, plan = blocks[(i, j)]
+                            cols.append(plan(params[pkey]))
+                        else:
+                            size = (outer_out * inner_out * b_out.dim, outer_in * inner_in * b_in.dim)
+                            cols.append(torch.zeros(*lead, *size, dtype=dtype, device=device))
+                    rows.append(torch.cat(cols, dim=-1))
+                return torch.cat(rows, dim=-2)
+
+        if not self.has_bias:
+
+            def bias(params: dict) -> torch.Tensor | None:
+                return None
+        elif len(self.rho_out.blocks) == 1 and biases:
+            bkey, bplan = biases[0]
+
+            def bias(params: dict) -> torch.Tensor | None:
+                return bplan(params[bkey])
+        else:
+
+            def bias(params: dict) -> torch.Tensor | None:
+                parts = []
+                for j, (b_out, outer, inner) in enumerate(fields_out):
+                    if j in biases:
+                        pkey, part_plan = biases[j]
+                        parts.append(part_plan(params[pkey]))
+                    else:
+                        parts.append(torch.zeros(*lead, outer * inner * b_out.dim, dtype=dtype, device=device))
+                return torch.cat(parts, dim=-1)
+
+        return weight, bias
+
+    def _expand(self) -> tuple[torch.Tensor, torch.Tensor | None]:
+        if self._plan is None:
+            self._plan = self._build_plan()
+        weight, bias = self._plan
+        return weight(self._parameters), bias(self._parameters)
+
+    def __getstate__(self) -> dict:
+        # plans are closures over cast bases: rebuilt on use, never pickled or deep-copied
+        state = self.__dict__.copy()
+        state["_plan"] = None
+        state["_cache"] = None
+        return state
 
     def forward(self) -> tuple[torch.Tensor, torch.Tensor | None]:
         """Returns (W of shape ([E,] d_out, d_in), bias of shape ([E,] d_out) or None)."""
         if self.training and torch.is_grad_enabled():
-            self._cache = None
-            return self._expand_weight(), self._expand_bias()
+            if self._cache is not None:
+                self._cache = None
+            return self._expand()
         # own parameters only (no submodules); dtype/device changes go through _apply
         state = tuple((p._version, p.data_ptr()) for p in self._parameters.values())
         if self._cache is None or self._cache[0] != state:
             with torch.no_grad():
-                self._cache = (state, self._expand_weight(), self._expand_bias())
+                self._cache = (state, *self._expand())
         return self._cache[1], self._cache[2]
 
     def train(self, mode: bool = True) -> EquivariantWeight:
         self._cache = None
         return super().train(mode)
 
-    def _apply(self, fn, recurse=True):  # .to(), .double(), .cuda() invalidate the cache
+    def _apply(self, fn, recurse=True):  # .to(), .double(), .cuda() invalidate the cache and plan
         self._cache = None
-        self._gather_index.clear()
+        self._plan = None
         return super()._apply(fn, recurse)
+
+
+def _stored_as(t: torch.Tensor, order: tuple[int, ...]) -> torch.Tensor:
+    """``t`` (same shape, same values) whose memory is laid out as ``t.permute(order)``."""
+    return t.permute(order).contiguous().permute(_inverse(order, t.dim()))
+
+
+def _inverse(order: tuple[int, ...], ndim: int) -> tuple[int, ...]:
+    order = tuple(o % ndim for o in order)
+    return tuple(order.index(k) for k in range(ndim))
+
+
+def _fields(rep: Representation) -> list[tuple[Representation, int, int]]:
+    """Per block: (the representation a basis is solved on, outer copies, field-major copies).
+
+    Units of a block lie as (outer copy, component, field-major copy); a copy-major block has
+    one field-major copy, a field-major tile (``copies(n, layout="field-major")``) n of them.
+    """
+    out = []
+    for block, mult in rep.blocks:
+        if block.tile is None:
+            out.append((block, mult, 1))
+        else:
+            base, n = block.tile
+            out.append((base, mult, n))
+    return out
 
 
 def _disjoint_support(basis: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:

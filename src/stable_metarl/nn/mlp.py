@@ -55,7 +55,10 @@ class EquivariantMLP(nn.Module):
         return self.net(x)
 
 
-def regular_hidden(group, width: int) -> Representation:
-    """Copies of the regular representation with about ``width`` units (at least one copy)."""
+def regular_hidden(group, width: int, *, layout: str = "field-major") -> Representation:
+    """Copies of the regular representation with about ``width`` units (at least one copy).
+
+    Field-major by default: the same space as copy-major up to a permutation of units, and
+    cheaper to train through (``Representation.copies``)."""
     copies = max(1, round(width / group.order))
-    return Representation.regular(group).copies(copies)
+    return Representation.regular(group).copies(copies, layout=layout)

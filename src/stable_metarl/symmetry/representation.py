@@ -26,6 +26,8 @@ class Representation:
         generator_matrices: the images of the group's generators.
         blocks: the direct-sum structure as a list of (irreducible-or-atomic rep, multiplicity);
             an atomic representation is its own single block.
+        tile: (base, n) when this is n copies of base laid out field-major (see ``copies``),
+            else None; it is one block, but layers solve their bases on ``base``.
     """
 
     def __init__(
@@ -35,11 +37,13 @@ class Representation:
         *,
         name: str,
         blocks: list[tuple[Representation, int]] | None = None,
+        tile: tuple[Representation, int] | None = None,
     ) -> None:
         self.group = group
         self.matrices = np.asarray(matrices, dtype=np.float64)
         self.name = name
         self.blocks = blocks if blocks is not None else [(self, 1)]
+        self.tile = tile
         self.generator_matrices = [self.matrices[group.index_of(g)] for g in group.generators]
         self.key = hashlib.sha1(group.key + self.matrices.round(8).tobytes()).hexdigest()
 
@@ -117,16 +121,36 @@ class Representation:
     def __mul__(self, copies: int) -> Representation:
         return self.copies(copies)
 
-    def copies(self, n: int) -> Representation:
-        """Direct sum of n copies of this representation."""
+    def copies(self, n: int, *, layout: str = "copy-major") -> Representation:
+        """Direct sum of n copies of this representation, in one of two unit orders.
+
+        ``copy-major``: copy o holds units o*d .. o*d + d - 1 (block-diagonal matrices).
+        ``field-major``: component a of every copy lies together, unit a*n + o, so
+        rho(g) = kron(rho_self(g), I_n). The same representation up to a permutation of units,
+        but a layer's weight between two such spaces is built from copies of n-long rows,
+        which makes expanding it in training markedly cheaper (benchmarks/bench_layers.py).
+        """
         if n < 1:
             raise ValueError(f"representation {self.name!r}: number of copies must be >= 1, got {n}")
-        return direct_sum(*([self] * n))
+        if layout == "copy-major":
+            return direct_sum(*([self] * n))
+        if layout != "field-major":
+            raise ValueError(f"copies(layout={layout!r}): expected 'copy-major' or 'field-major'")
+        if self.tile is not None or len(self.blocks) != 1 or self.blocks[0][1] != 1:
+            raise ValueError(
+                f"copies(layout='field-major') of {self.name!r}: expected an atomic representation "
+                "(one block, not a direct sum or a field-major tile)"
+            )
+        mats = np.stack([np.kron(m, np.eye(n)) for m in self.matrices])
+        return Representation(self.group, mats, name=f"{n}x{self.name}[field-major]", tile=(self, n))
 
     def abs(self) -> Representation:
         """Entrywise absolute value; a representation when self is monomial (signed permutation)."""
         if not self.is_monomial():
             raise ValueError(f"abs() of representation {self.name!r}: it is not monomial (signed permutation)")
+        if self.tile is not None:
+            base, n = self.tile
+            return base.abs().copies(n, layout="field-major")
         atomic = self.blocks[0][0] is self
         blocks = None if atomic else [(b.abs(), m) for b, m in self.blocks]
         return Representation(self.group, np.abs(self.matrices), name=f"abs({self.name})", blocks=blocks)
