@@ -441,3 +441,7 @@ def test_coverage_counts_missing_seeds_and_estimates_their_cost_from_measured_ti
     md = results_markdown({"total_wall_clock_s": 1.0, "envs": {}, "coverage": cov})
     assert "| toy1d | 2/5 | 0/5 | 1/5 | 12 | " in md and "| cheetah-vel | 0/2 | 0/2 | 0/2 | 6 | 0.0 h + unknown |" in md
     assert f"{cov['missing_s'] / 3600:.1f} h of one core" in md
+    # a complete plan says so, with no cost of nothing left to run
+    full = {e: {m: [100.0] * cov["envs"][e]["planned"] for m in ("stable", "tigr")} for e in cov["envs"]}
+    done = results_markdown({"total_wall_clock_s": 1.0, "envs": {}, "coverage": coverage(full, ["stable", "tigr"])})
+    assert "Plan: all " in done and "would take" not in done

@@ -180,6 +180,8 @@ def _coverage_summary(cov: dict) -> str:
     for env, e in cov["envs"].items():
         by_count.setdefault(e["planned"], []).append(env)
     seeds = "; ".join(f"{n} on {', '.join(envs)}" for n, envs in by_count.items())
+    if not cov["missing_runs"]:
+        return f"Plan: all {planned} runs done (seeds of every method: {seeds})."
     return (
         f"Plan: {planned - cov['missing_runs']} of {planned} runs done (seeds of every method: {seeds}). "
         f"The other {cov['missing_runs']}{unknown} would take about "
