@@ -82,10 +82,10 @@ class EquivariantWeight(nn.Module):
                 std = math.sqrt(target_var * b_out.dim * b_in.dim / basis.shape[0])
                 coef = (torch.randn(*lead, m_out, m_in, basis.shape[0], dtype=torch.float64) * std).float()
                 if inner_in > 1:
-                    # same shape and values, stored basis-major, so that the expansion reads it
-                    # as one contiguous (r, m_out m_in) operand (grads and optimiser state follow
-                    # a parameter's strides)
-                    coef = _stored_as(coef, (*range(len(lead)), -1, -3, -2))
+                    # same shape and values, stored basis-major, so that the expansion's
+                    # movedim(-1, -3) is one contiguous (r, m_out m_in) operand (grads and
+                    # optimiser state follow a parameter's strides)
+                    coef = coef.movedim(-1, -3).contiguous().movedim(-3, -1)
                 self.register_parameter(f"coef_{name}", nn.Parameter(coef))
                 self._pairs.append((i, j, name))
         self._bias_blocks: list[tuple[int, str]] = []
@@ -98,8 +98,8 @@ class EquivariantWeight(nn.Module):
                 self._bases[f"bias_{j}"] = inv
                 std = math.sqrt(target_var * b_out.dim / inv.shape[0])
                 coef = (torch.randn(*lead, m_out, inv.shape[0], dtype=torch.float64) * std).float()
-                if inner_out > 1:
-                    coef = _stored_as(coef, (*range(len(lead)), -1, -2))  # read as (k, copies)
+                if inner_out > 1:  # stored transposed: read as (k, copies)
+                    coef = coef.transpose(-1, -2).contiguous().transpose(-1, -2)
                 self.register_parameter(f"bias_coef_{j}", nn.Parameter(coef))
                 self._bias_blocks.append((j, f"bias_coef_{j}"))
         self.has_bias = bias
@@ -110,9 +110,6 @@ class EquivariantWeight(nn.Module):
     # Each block pair's expansion is planned once per dtype and device: a closure holding the
     # cast bases, index tables and shapes, so that a training step runs only the tensor ops.
     # At these sizes Python bookkeeping per call costs as much as the ops (bench_layers.py).
-    def _cast_like(self, t: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-        return t.to(device=like.device, dtype=like.dtype)
-
     def _flat_index(self, coef: torch.Tensor, which: torch.Tensor) -> torch.Tensor:
         """Index into coef.flatten() of every entry of the block, in the ([E,] o, a, i, b) layout."""
         *lead, m_out, m_in, r = coef.shape
@@ -138,7 +135,7 @@ class EquivariantWeight(nn.Module):
                 # times fewer entries than the block, the same op count
                 return lambda c: (c * uniform).reshape(-1).index_select(0, flat_index).view(shape)
             # a contiguous full-size pattern: a broadcast over (.., 2, .., 2) views is slow
-            pattern = self._cast_like(value[None, :, None, :].expand(m_out, d_out, m_in, d_in).reshape(-1), coef)
+            pattern = value[None, :, None, :].expand(m_out, d_out, m_in, d_in).reshape(-1).to(coef)
             return lambda c: (c.reshape(-1).index_select(0, flat_index).view(index_shape) * pattern).view(shape)
         _, outer_out, inner_out = self._fields_out[j]
         _, outer_in, inner_in = self._fields_in[i]
@@ -146,7 +143,7 @@ class EquivariantWeight(nn.Module):
         if inner_in == 1:
             # one matmul (m_out m_in, r) @ (r, d_out d_in), then copy o = o1 * inner_out + o2
             # to unit (o1, a, o2): runs of d_in floats stay contiguous
-            b = self._cast_like(basis.reshape(r, d_out * d_in), coef)
+            b = basis.reshape(r, d_out * d_in).to(coef)
             mm = (*lead, m_out * m_in, r)
             if inner_out == 1:  # copy-major both sides
                 grid = (*lead, m_out, m_in, d_out, d_in)
@@ -156,7 +153,7 @@ class EquivariantWeight(nn.Module):
             return lambda c: (c.reshape(mm) @ b).view(grid).permute(order).reshape(shape)
         # field-major input: (d_out d_in, r) @ (r, m_out m_in) keeps runs of the input's inner
         # copies contiguous; the coefficients are stored basis-major, so the operand is a view
-        bt = self._cast_like(basis.reshape(r, d_out * d_in).t().contiguous(), coef)
+        bt = basis.reshape(r, d_out * d_in).t().contiguous().to(coef)
         mm = (*lead, r, m_out * m_in)
         grid = (*lead, d_out, d_in, outer_out, inner_out, outer_in, inner_in)
         order = (*range(n), n + 2, n, n + 3, n + 4, n + 1, n + 5)
@@ -165,7 +162,7 @@ class EquivariantWeight(nn.Module):
     def _bias_plan(self, j: int, lead: tuple) -> Callable[[torch.Tensor], torch.Tensor]:
         coef = self._parameters[f"bias_coef_{j}"]
         b_out, outer, inner = self._fields_out[j]
-        basis = self._cast_like(self._bases[f"bias_{j}"], coef)  # (k, d)
+        basis = self._bases[f"bias_{j}"].to(coef)  # (k, d)
         size = (*lead, outer * inner * b_out.dim)
         if inner == 1:
             return lambda c: (c @ basis).reshape(size)  # ([E,] copies, d), copy-major
@@ -187,47 +184,35 @@ class EquivariantWeight(nn.Module):
         biases = {j: (key, self._bias_plan(j, lead)) for j, key in self._bias_blocks}
         fields_in, fields_out = self._fields_in, self._fields_out
         if len(self.rho_in.blocks) == 1 and len(self.rho_out.blocks) == 1 and pairs:
-            _, _, wkey, wplan = pairs[0]
+            weight = _reads(*pairs[0][2:])
+        else:  # a grid of blocks; a pair without a basis is a zero block, made once here
+            blocks = {(i, j): _reads(key, plan) for i, j, key, plan in pairs}
+            grid = [
+                [
+                    blocks.get((i, j))
+                    or _constant(torch.zeros(*lead, mo * no * bo.dim, mi * ni * bi.dim, dtype=dtype, device=device))
+                    for i, (bi, mi, ni) in enumerate(fields_in)
+                ]
+                for j, (bo, mo, no) in enumerate(fields_out)
+            ]
 
             def weight(params: dict) -> torch.Tensor:
-                return wplan(params[wkey])
-        else:
-            blocks = {(i, j): (key, plan) for i, j, key, plan in pairs}
-
-            def weight(params: dict) -> torch.Tensor:
-                rows = []
-                for j, (b_out, outer_out, inner_out) in enumerate(fields_out):
-                    cols = []
-                    for i, (b_in, outer_in, inner_in) in enumerate(fields_in):
-                        if (i, j) in blocks:
-                            pkey, plan = blocks[(i, j)]
-                            cols.append(plan(params[pkey]))
-                        else:
-                            size = (outer_out * inner_out * b_out.dim, outer_in * inner_in * b_in.dim)
-                            cols.append(torch.zeros(*lead, *size, dtype=dtype, device=device))
-                    rows.append(torch.cat(cols, dim=-1))
-                return torch.cat(rows, dim=-2)
+                return torch.cat([torch.cat([cell(params) for cell in row], dim=-1) for row in grid], dim=-2)
 
         if not self.has_bias:
-
-            def bias(params: dict) -> torch.Tensor | None:
-                return None
+            bias = _constant(None)
         elif len(self.rho_out.blocks) == 1 and biases:
-            bkey, bplan = biases[0]
-
-            def bias(params: dict) -> torch.Tensor | None:
-                return bplan(params[bkey])
+            bias = _reads(*biases[0])
         else:
+            parts = [
+                _reads(*biases[j])
+                if j in biases
+                else _constant(torch.zeros(*lead, mo * no * bo.dim, dtype=dtype, device=device))
+                for j, (bo, mo, no) in enumerate(fields_out)
+            ]
 
             def bias(params: dict) -> torch.Tensor | None:
-                parts = []
-                for j, (b_out, outer, inner) in enumerate(fields_out):
-                    if j in biases:
-                        pkey, part_plan = biases[j]
-                        parts.append(part_plan(params[pkey]))
-                    else:
-                        parts.append(torch.zeros(*lead, outer * inner * b_out.dim, dtype=dtype, device=device))
-                return torch.cat(parts, dim=-1)
+                return torch.cat([part(params) for part in parts], dim=-1)
 
         return weight, bias
 
@@ -267,14 +252,12 @@ class EquivariantWeight(nn.Module):
         return super()._apply(fn, recurse)
 
 
-def _stored_as(t: torch.Tensor, order: tuple[int, ...]) -> torch.Tensor:
-    """``t`` (same shape, same values) whose memory is laid out as ``t.permute(order)``."""
-    return t.permute(order).contiguous().permute(_inverse(order, t.dim()))
+def _reads(key: str, plan: Callable[[torch.Tensor], torch.Tensor]) -> Callable[[dict], torch.Tensor]:
+    return lambda params: plan(params[key])
 
 
-def _inverse(order: tuple[int, ...], ndim: int) -> tuple[int, ...]:
-    order = tuple(o % ndim for o in order)
-    return tuple(order.index(k) for k in range(ndim))
+def _constant(t: torch.Tensor | None) -> Callable[[dict], torch.Tensor | None]:
+    return lambda params: t
 
 
 def _fields(rep: Representation) -> list[tuple[Representation, int, int]]:
