@@ -23,10 +23,17 @@ import numpy as np
 
 from stable_metarl.algorithms.stable import train
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_json
 
 RESULTS_DIR = Path(__file__).parent / "results"
 RUNS_ROOT = Path(__file__).parent.parent / "runs"
+
+
+def _stability(values) -> dict:
+    """The lowest stability over seeds, ignoring seeds where it is undefined (a peak below the
+    threshold of ``stable_metarl.eval.metrics.stability``: null in the per-run files)."""
+    defined = [v for v in values if v is not None and np.isfinite(v)]
+    return {"min": float(np.min(defined)) if defined else None, "undefined_seeds": len(values) - len(defined)}
 
 
 def aggregate(name: str = "toy1d") -> dict:
@@ -34,17 +41,21 @@ def aggregate(name: str = "toy1d") -> dict:
     out: dict = {"runs": runs}
     for group in sorted({r["group"] for r in runs.values()}):
         done = [r for r in runs.values() if r["group"] == group]
+        test_stab = _stability([r["test_stability"] for r in done])
+        ood_stab = _stability([r["ood_stability"] for r in done])
         out[f"median_{group}"] = {
             "seeds": len(done),
             "test_final": float(np.median([r["test_final"] for r in done])),
             "ood_final": float(np.median([r["ood_final"] for r in done])),
             "test_last_window": float(np.median([r["test_last_window"] for r in done])),
             "ood_last_window": float(np.median([r["ood_last_window"] for r in done])),
-            "min_test_stability": float(np.min([r["test_stability"] for r in done])),
-            "min_ood_stability": float(np.min([r["ood_stability"] for r in done])),
+            "min_test_stability": test_stab["min"],
+            "min_ood_stability": ood_stab["min"],
+            "test_stability_undefined_seeds": test_stab["undefined_seeds"],
+            "ood_stability_undefined_seeds": ood_stab["undefined_seeds"],
             "max_wall_clock_s": float(np.max([r["wall_clock_s"] for r in done])),
         }
-    atomic_write_text(RESULTS_DIR / f"{name}.json", json.dumps(out, indent=2))
+    atomic_write_json(RESULTS_DIR / f"{name}.json", out)
     return out
 
 
@@ -84,7 +95,7 @@ def main(argv=None) -> int:
                 "test_scores": s["test"]["scores"],
                 "ood_scores": s["ood"]["scores"],
             }
-            atomic_write_text(path, json.dumps(record, indent=2))
+            atomic_write_json(path, record)
             print(
                 f"{group} seed {seed}: test {record['test_final']:.3f} ood {record['ood_final']:.3f} "
                 f"stability {record['test_stability']:.3f} ({record['wall_clock_s']:.0f} s)",

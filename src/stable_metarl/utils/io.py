@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -24,3 +26,23 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 
 def atomic_write_text(path: str | Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
+
+
+def finite_or_none(obj):
+    """``obj`` with every NaN or infinite float replaced by None, recursively (dicts, lists, tuples).
+
+    Python's json writes NaN as a bare ``NaN`` token, which strict JSON readers (jq, browsers)
+    reject; an undefined value (e.g. the stability of a split that was never solved) becomes null.
+    """
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_none(v) for v in obj]
+    return obj
+
+
+def atomic_write_json(path: str | Path, obj, indent: int | None = 2) -> None:
+    """Writes ``obj`` as strict JSON (non-finite floats as null), atomically."""
+    atomic_write_text(path, json.dumps(finite_or_none(obj), indent=indent, allow_nan=False))

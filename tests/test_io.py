@@ -1,0 +1,34 @@
+"""Strict JSON results: an undefined value is written as null, never as a bare NaN token."""
+
+import json
+import math
+
+import pytest
+
+from stable_metarl.utils.io import atomic_write_json, finite_or_none
+
+
+def _strict_loads(text: str):
+    def refuse(token):
+        raise ValueError(f"non-standard JSON token {token}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_non_finite_floats_become_null_at_every_depth(tmp_path):
+    record = {"ood_stability": math.nan, "peak": -math.inf, "scores": [1.0, math.inf, (2.0, math.nan)], "n": 3}
+    path = tmp_path / "run.json"
+    atomic_write_json(path, record)
+    assert _strict_loads(path.read_text()) == {
+        "ood_stability": None,
+        "peak": None,
+        "scores": [1.0, None, [2.0, None]],
+        "n": 3,
+    }
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left behind
+
+
+def test_plain_json_dumps_is_not_strict_negative_control():
+    with pytest.raises(ValueError, match="NaN"):
+        _strict_loads(json.dumps({"x": math.nan}))
+    assert finite_or_none({"x": math.nan}) == {"x": None}
