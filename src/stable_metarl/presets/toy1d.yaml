@@ -7,7 +7,7 @@
 # (train.sample_confidence: without them the policy cannot tell a prior draw at the episode start
 # from a sharp posterior, learns to ignore z near x = 0, and strands small goals there).
 # sac.gamma 0.9: the dense reward -|x - g| makes the greedy step optimal, so a long horizon only adds
-# variance. Same seeds with 0.99 (benchmarks/results/toy1d_confidence.json against toy1d.json):
+# variance. Same seeds with 0.99 (benchmarks/results/toy1d_confidence.json against toy1d_copy_major.json):
 # median test / OOD 0.894 / 0.818 against 0.929 / 0.930, and seed 2's test score fell from 0.86 to
 # 0.43 after its peak (its critic loss grew 1.5 -> 19 over epochs 20-60 in the run's metrics.jsonl).
 env:
