@@ -2,6 +2,8 @@
 
 import json
 import math
+import os
+import stat
 
 import pytest
 
@@ -32,3 +34,13 @@ def test_plain_json_dumps_is_not_strict_negative_control():
     with pytest.raises(ValueError, match="NaN"):
         _strict_loads(json.dumps({"x": math.nan}))
     assert finite_or_none({"x": math.nan}) == {"x": None}
+
+
+def test_atomic_writes_get_the_mode_a_plain_open_would(tmp_path):
+    old = os.umask(0o022)
+    try:
+        atomic_write_json(tmp_path / "atomic.json", {"x": 1})
+    finally:
+        os.umask(old)
+    # mkstemp alone would leave 0o600: results unreadable to anyone else on a shared machine
+    assert stat.S_IMODE((tmp_path / "atomic.json").stat().st_mode) == 0o644
