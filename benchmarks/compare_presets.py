@@ -26,13 +26,13 @@ KEYS = ("test_final", "ood_final", "test_last_window", "ood_last_window")
 
 
 def load(name: str, group: str) -> dict[int, dict]:
-    files = sorted((RESULTS_DIR / name).glob(f"{group}_seed*.json"))
+    files = list((RESULTS_DIR / name).glob(f"{group}_seed*.json"))
     if not files:
         raise SystemExit(
             f"no results for {name!r}, group {group!r}: expected {RESULTS_DIR / name}/{group}_seed<k>.json"
         )
-    runs = [json.loads(p.read_text()) for p in files]
-    return {r["seed"]: r for r in sorted(runs, key=lambda r: r["seed"])}
+    runs = sorted((json.loads(p.read_text()) for p in files), key=lambda r: r["seed"])  # seed 10 after 9
+    return {r["seed"]: r for r in runs}
 
 
 def summarise(runs: dict[int, dict]) -> dict:

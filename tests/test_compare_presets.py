@@ -34,12 +34,8 @@ def test_medians_and_differences_on_shared_seeds_only(compare, tmp_path, capsys)
     assert compare.main(["default", "tuned", "--out", str(out_path)]) == 0
     out = json.loads(out_path.read_text())
     assert out["results"]["default"]["ood_final"]["median"] == pytest.approx(0.80)
-    assert out["results"]["tuned"]["ood_final"] | {"per_seed": None} == {
-        "per_seed": None,
-        "median": pytest.approx(0.85),
-        "min": pytest.approx(0.60),
-        "max": pytest.approx(0.99),
-    }
+    tuned = out["results"]["tuned"]["ood_final"]
+    assert (tuned["median"], tuned["min"], tuned["max"]) == pytest.approx((0.85, 0.60, 0.99))
     d = out["paired"]["tuned - default"]["ood_final"]
     assert d["seeds"] == [1, 2]  # seed 7 has no partner
     assert d["difference_per_seed"] == pytest.approx([0.05, -0.10])
