@@ -115,3 +115,41 @@ def test_update_changes_networks_and_target_lags():
     assert any(not torch.equal(a, b) for a, b in zip(p0, pol.parameters(), strict=True))
     moved = max((a - b).abs().max().item() for a, b in zip(t0, tr.target_critic.parameters(), strict=True))
     assert 0 < moved < 1e-3
+
+
+def test_one_backward_for_policy_and_temperature_gives_each_its_own_gradient():
+    """update() backpropagates the policy and temperature losses together; the result equals
+    stepping each optimiser on its own loss, one backward each (the textbook order)."""
+    from stable_metarl.sac.losses import alpha_loss, critic_loss, policy_loss
+
+    sp, pol, q, batch = parts()
+    kwargs = dict(action_dim=1, lr=1e-2, gamma=0.9, tau=0.01, reward_scale=1.0, target_entropy_factor=1.0)
+    tr = SACTrainer(pol, q, init_alpha=0.3, learn_alpha=True, **kwargs)
+    ref = copy.deepcopy(tr)
+    torch.manual_seed(3)
+    for _ in range(3):
+        tr.update(batch)
+    torch.manual_seed(3)
+    for _ in range(3):
+        alpha = ref.alpha
+        target = critic_target(batch, ref.policy, ref.target_critic, alpha, ref.gamma, ref.reward_scale)
+        c_loss, _ = critic_loss(batch, ref.critic, target)
+        ref.critic_opt.zero_grad()
+        c_loss.backward()
+        ref.critic_opt.step()
+        for p in ref.critic.parameters():
+            p.requires_grad_(False)
+        p_loss, logp, _ = policy_loss(batch, ref.policy, ref.critic, alpha)
+        for p in ref.critic.parameters():
+            p.requires_grad_(True)
+        ref.policy_opt.zero_grad()
+        p_loss.backward()
+        ref.policy_opt.step()
+        a_loss, _ = alpha_loss(ref.log_alpha, logp, ref.target_entropy)
+        ref.alpha_opt.zero_grad()
+        a_loss.backward()
+        ref.alpha_opt.step()
+        polyak_update(ref.critic, ref.target_critic, ref.tau)
+    assert not math.isclose(tr.alpha.item(), 0.3)  # the temperature did move
+    for (name, a), b in zip(tr.state_dict().items(), ref.state_dict().values(), strict=True):
+        assert torch.allclose(a, b, atol=1e-6), name

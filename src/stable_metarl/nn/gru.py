@@ -10,6 +10,7 @@ import torch
 from torch import nn
 from torch.func import functional_call
 
+from stable_metarl.nn.gru_scan import gru_sequence
 from stable_metarl.nn.linear import EquivariantWeight
 from stable_metarl.nn.mlp import check_pointwise_safe
 from stable_metarl.symmetry.representation import Representation
@@ -40,6 +41,12 @@ class EquivariantGRU(nn.Module):
         }
 
     def forward(self, x: torch.Tensor, h0: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        w = self._weights()
+        if torch.is_grad_enabled():
+            # training: the hand-written backward is ~2.5x faster than autograd through nn.GRU
+            out = gru_sequence(x, w["weight_ih_l0"], w["weight_hh_l0"], w["bias_ih_l0"], w["bias_hh_l0"], h0)
+            return out, out[:, -1]
+        # inference (acting, relabeling): torch's fused forward is the fastest
         args = (x,) if h0 is None else (x, h0.unsqueeze(0))
-        out, h = functional_call(self._gru, self._weights(), args)
+        out, h = functional_call(self._gru, w, args)
         return out, h.squeeze(0)

@@ -105,16 +105,19 @@ class SACTrainer(torch.nn.Module):
         for p in self.critic.parameters():
             p.requires_grad_(True)
         check_finite("sac/policy_loss", p_loss)
-        self.policy_opt.zero_grad(set_to_none=True)
-        p_loss.backward()
-        self.policy_opt.step()
         stats.update(p_stats)
-
-        if self.learn_alpha:
+        self.policy_opt.zero_grad(set_to_none=True)
+        if not self.learn_alpha:
+            p_loss.backward()
+            self.policy_opt.step()
+        else:
+            # one backward for both: the policy loss sees alpha detached and the temperature loss
+            # log pi detached, so each optimiser gets exactly its own loss's gradient
             a_loss, a_stats = alpha_loss(self.log_alpha, logp, self.target_entropy)
             check_finite("sac/alpha_loss", a_loss)
             self.alpha_opt.zero_grad(set_to_none=True)
-            a_loss.backward()
+            (p_loss + a_loss).backward()
+            self.policy_opt.step()
             self.alpha_opt.step()
             stats.update(a_stats)
         polyak_update(self.critic, self.target_critic, self.tau)
