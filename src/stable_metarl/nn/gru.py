@@ -43,7 +43,7 @@ class EquivariantGRU(nn.Module):
     def forward(self, x: torch.Tensor, h0: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         w = self._weights()
         if torch.is_grad_enabled():
-            # training: the hand-written backward is ~2.5x faster than autograd through nn.GRU
+            # training: the hand-written backward takes about half the time of autograd through nn.GRU
             out = gru_sequence(x, w["weight_ih_l0"], w["weight_hh_l0"], w["bias_ih_l0"], w["bias_hh_l0"], h0)
             return out, out[:, -1]
         # inference (acting, relabeling): torch's fused forward is the fastest

@@ -2,7 +2,7 @@
 
 Why: the encoder's ELBO step runs a GRU over whole 200-step episodes at a batch of 16. At that
 size an op costs its dispatch, not its arithmetic, and autograd through ``torch.nn.GRU`` on CPU
-records about 10 ops a step forward and 20 backward. Here a step is 4 ops forward and 3
+records about 10 ops a step forward and 20 backward. Here a step is 5 ops forward and 3
 backward: the input maps of all steps are one matmul outside the loop, the gate derivatives
 that do not depend on the incoming gradient are computed for all steps at once, and the
 recurrent weight's gradient is one matmul over all steps. Same function as ``torch.nn.GRU``
