@@ -2,7 +2,9 @@
 
 Writes benchmarks/results/layers.json and prints a table. Equivariant and plain calls are
 timed alternately, ``--repeats`` times; a ratio (equivariant / plain) is the median of the
-per-repeat ratios, shown with their min and max.
+per-repeat ratios, shown with their min and max. GRU training is timed against a plain GRU
+trained through the same hand-written recurrence (``gru_train``: the cost of equivariance) and
+against torch.nn.GRU (``gru_train_vs_torch``).
 
     python benchmarks/bench_layers.py [--repeats 7] [--threads 2 1]
 
@@ -24,6 +26,7 @@ import torch
 from torch import nn
 
 from stable_metarl.nn import EquivariantGRU, EquivariantMLP, clear_basis_cache, regular_hidden
+from stable_metarl.nn.gru_scan import gru_sequence
 from stable_metarl.symmetry import Representation, cyclic, dihedral
 
 RESULTS = Path(__file__).parent / "results" / "layers.json"
@@ -92,6 +95,17 @@ class _MinimalC2Linear(nn.Module):
         return nn.functional.linear(x, w, self.bias[:, None].expand(c_out, 2).reshape(-1))
 
 
+class _PlainScanGRU(nn.GRU):
+    """A plain GRU trained through the same hand-written recurrence as EquivariantGRU
+    (``gru_sequence``), so that the training ratio against it is the cost of equivariance alone."""
+
+    def forward(self, x, h0=None):
+        if not torch.is_grad_enabled():
+            return super().forward(x, h0)
+        out = gru_sequence(x, self.weight_ih_l0, self.weight_hh_l0, self.bias_ih_l0, self.bias_hh_l0, h0)
+        return out, out[:, -1]
+
+
 def bench_group(name: str, group, repeats: int) -> dict:
     reg = Representation.regular(group)
     hidden = regular_hidden(group, WIDTH)
@@ -127,8 +141,12 @@ def bench_group(name: str, group, repeats: int) -> dict:
     gin = Representation.defining(group) + Representation.trivial(group)
     egru = EquivariantGRU(gin, hidden)
     pgru = nn.GRU(gin.dim, hidden.dim, batch_first=True)
+    scan_gru = _PlainScanGRU(gin.dim, hidden.dim, batch_first=True)
     seq = torch.randn(BATCH, 32, gin.dim)
-    row["gru_train"] = paired(train_step(egru, seq), train_step(pgru, seq), repeats, 3)
+    # training: against a plain GRU through the same recurrence (the cost of equivariance), and
+    # against torch.nn.GRU (what a user would otherwise run: its backward is autograd's)
+    row["gru_train"] = paired(train_step(egru, seq), train_step(scan_gru, seq), repeats, 3)
+    row["gru_train_vs_torch"] = paired(train_step(egru, seq), train_step(pgru, seq), repeats, 3)
     egru.eval()
     pgru.eval()
     row["gru_eval"] = paired(eval_step(egru, seq), eval_step(pgru, seq), repeats, 5)
@@ -181,7 +199,7 @@ def main(argv=None) -> int:
     tmp = RESULTS.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(out, indent=2))
     os.replace(tmp, RESULTS)
-    cols = ["mlp_eval", "mlp_train", "gru_eval", "gru_train"]
+    cols = ["mlp_eval", "mlp_train", "gru_eval", "gru_train", "gru_train_vs_torch"]
     heads = " | ".join(c + " ratio [min, max]" for c in cols)
     print(f"| group | units | threads | param_ratio | {heads} | basis ms/layer |")
     print("|" + "---|" * (len(cols) + 5))
