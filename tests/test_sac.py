@@ -7,7 +7,17 @@ import torch
 
 from stable_metarl.envs import Toy1D
 from stable_metarl.inference import build_spaces
-from stable_metarl.sac import EnsembleCritic, Policy, SACBatch, SACTrainer, critic_target, polyak_update
+from stable_metarl.sac import (
+    EnsembleCritic,
+    Policy,
+    SACBatch,
+    SACTrainer,
+    alpha_loss,
+    critic_loss,
+    critic_target,
+    policy_loss,
+    polyak_update,
+)
 from stable_metarl.symmetry import direct_sum
 
 
@@ -120,8 +130,6 @@ def test_update_changes_networks_and_target_lags():
 def test_one_backward_for_policy_and_temperature_gives_each_its_own_gradient():
     """update() backpropagates the policy and temperature losses together; the result equals
     stepping each optimiser on its own loss, one backward each (the textbook order)."""
-    from stable_metarl.sac.losses import alpha_loss, critic_loss, policy_loss
-
     sp, pol, q, batch = parts()
     kwargs = dict(action_dim=1, lr=1e-2, gamma=0.9, tau=0.01, reward_scale=1.0, target_entropy_factor=1.0)
     tr = SACTrainer(pol, q, init_alpha=0.3, learn_alpha=True, **kwargs)
