@@ -5,8 +5,8 @@ name, gives every seed's final and last-window scores with their median, min and
 share seeds are also compared seed by seed (the same seed draws the same tasks and the same
 initial networks in both). Writes the comparison to --out and prints it as Markdown.
 
-    python benchmarks/compare_presets.py toy1d toy1d_sweep_best_fresh toy1d_copy_major \
-        toy1d_sweep_best --out benchmarks/results/sweep_best_vs_default.json
+    python benchmarks/compare_presets.py toy1d_autograd_gru toy1d_sweep_best_fresh toy1d \
+        toy1d_copy_major toy1d_sweep_best --out benchmarks/results/sweep_best_vs_default.json
 """
 
 from __future__ import annotations

@@ -106,20 +106,20 @@ class SACTrainer(torch.nn.Module):
             p.requires_grad_(True)
         check_finite("sac/policy_loss", p_loss)
         stats.update(p_stats)
-        self.policy_opt.zero_grad(set_to_none=True)
-        if not self.learn_alpha:
-            p_loss.backward()
-            self.policy_opt.step()
-        else:
+        loss = p_loss
+        if self.learn_alpha:
             # one backward for both: the policy loss sees alpha detached and the temperature loss
             # log pi detached, so each optimiser gets exactly its own loss's gradient
             a_loss, a_stats = alpha_loss(self.log_alpha, logp, self.target_entropy)
             check_finite("sac/alpha_loss", a_loss)
-            self.alpha_opt.zero_grad(set_to_none=True)
-            (p_loss + a_loss).backward()
-            self.policy_opt.step()
-            self.alpha_opt.step()
             stats.update(a_stats)
+            loss = p_loss + a_loss
+            self.alpha_opt.zero_grad(set_to_none=True)
+        self.policy_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.policy_opt.step()
+        if self.learn_alpha:
+            self.alpha_opt.step()
         polyak_update(self.critic, self.target_critic, self.tau)
         return stats
 
