@@ -4,7 +4,8 @@ Writes benchmarks/results/layers.json and prints a table. Equivariant and plain 
 timed alternately, ``--repeats`` times; a ratio (equivariant / plain) is the median of the
 per-repeat ratios, shown with their min and max. GRU training is timed against a plain GRU
 trained through the same hand-written recurrence (``gru_train``: the cost of equivariance) and
-against torch.nn.GRU (``gru_train_vs_torch``).
+against torch.nn.GRU (``gru_train_vs_torch``; ``gru_train_encoder_sizes_vs_torch`` at the Toy1D
+encoder's 16 x 200 steps x 64 units).
 
     python benchmarks/bench_layers.py [--repeats 7] [--threads 2 1]
 
@@ -147,6 +148,16 @@ def bench_group(name: str, group, repeats: int) -> dict:
     # against torch.nn.GRU (what a user would otherwise run: its backward is autograd's)
     row["gru_train"] = paired(train_step(egru, seq), train_step(scan_gru, seq), repeats, 3)
     row["gru_train_vs_torch"] = paired(train_step(egru, seq), train_step(pgru, seq), repeats, 3)
+    # the Toy1D encoder's shape (16 episodes of 200 steps, 64 units), where per-op overhead
+    # dominates and the hand-written recurrence is meant to pay off
+    small = regular_hidden(group, 64)
+    episodes = torch.randn(16, 200, gin.dim)
+    row["gru_train_encoder_sizes_vs_torch"] = paired(
+        train_step(EquivariantGRU(gin, small), episodes),
+        train_step(nn.GRU(gin.dim, small.dim, batch_first=True), episodes),
+        repeats,
+        3,
+    )
     egru.eval()
     pgru.eval()
     row["gru_eval"] = paired(eval_step(egru, seq), eval_step(pgru, seq), repeats, 5)
@@ -199,7 +210,7 @@ def main(argv=None) -> int:
     tmp = RESULTS.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(out, indent=2))
     os.replace(tmp, RESULTS)
-    cols = ["mlp_eval", "mlp_train", "gru_eval", "gru_train", "gru_train_vs_torch"]
+    cols = ["mlp_eval", "mlp_train", "gru_eval", "gru_train", "gru_train_vs_torch", "gru_train_encoder_sizes_vs_torch"]
     heads = " | ".join(c + " ratio [min, max]" for c in cols)
     print(f"| group | units | threads | param_ratio | {heads} | basis ms/layer |")
     print("|" + "---|" * (len(cols) + 5))
