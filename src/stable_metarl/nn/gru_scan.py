@@ -7,7 +7,8 @@ backward: the input maps of all steps are one matmul outside the loop, the gate 
 that do not depend on the incoming gradient are computed for all steps at once, and the
 recurrent weight's gradient is one matmul over all steps. Same function as ``torch.nn.GRU``
 (tests/test_gru_scan.py compares outputs and gradients in float64); about half the time of a
-forward and backward through it at the encoder's sizes (batch 16, 64 units, 200 steps). Where
+forward and backward through it at the encoder's sizes (batch 16, 64 units, 200 steps:
+``gru_train_encoder_sizes_vs_torch`` in benchmarks/bench_layers.py, 0.48-0.57). Where
 the arithmetic dominates it is not faster: at batch 256, 256 units and 32 steps it took 1.1-1.3x
 torch's time (benchmarks/bench_layers.py, ``gru_train_vs_torch``).
 """
