@@ -48,10 +48,12 @@ def posterior_reps(sp):
 
 
 @pytest.mark.parametrize("case", CASES)
-@pytest.mark.parametrize("tie_orbits,input_layers", [(False, 0), (True, 0), (False, 2)])
-def test_encoder_equivariant(case, tie_orbits, input_layers):
+@pytest.mark.parametrize("tie_orbits,input_layers,gradient", [(False, 0, 0), (True, 0, 0), (False, 2, 0), (False, 0, 3)])
+def test_encoder_equivariant(case, tie_orbits, input_layers, gradient):
     sp = spaces_for(case)
-    enc = MixtureEncoder(sp, 16, tie_orbits=tie_orbits, input_layers=input_layers).double()
+    enc = MixtureEncoder(
+        sp, 16, tie_orbits=tie_orbits, input_layers=input_layers, reward_gradient_scale=gradient
+    ).double()
     randomise(enc)
     windows = torch.randn(6, 5, sp.transition.dim, dtype=torch.float64)
 

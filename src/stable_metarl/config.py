@@ -45,6 +45,9 @@ class EncoderConfig:
     reward_input_scale: float = 0.1  #: rewards are multiplied by this before the GRU
     #: the reward change r_t - r_{t-1} (an input of the GRU) is multiplied by this; 0 removes it
     reward_change_scale: float = 0.0
+    #: the step's displacement times its reward change, (s' - s)(r - r_prev), an extra GRU input
+    #: multiplied by this (0: none): a reward-gradient estimate that shows the goal's side
+    reward_gradient_scale: float = 0.0
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
     latent_dim: int = 1  #: n, dimension of z
@@ -262,6 +265,7 @@ class ExperimentConfig:
             "train.start_range": self.train.start_range,
             "train.grid_smoothing": self.train.grid_smoothing,
             "encoder.input_layers": self.encoder.input_layers,
+            "encoder.reward_gradient_scale": self.encoder.reward_gradient_scale,
         }.items():
             if value < 0:
                 raise ConfigError(f"{key}={value!r}: expected a value >= 0")

@@ -46,6 +46,7 @@ class StableAgent(nn.Module):
             reward_change_scale=enc.reward_change_scale,
             tie_orbits=enc.tie_orbits,
             input_layers=enc.input_layers,
+            reward_gradient_scale=enc.reward_gradient_scale,
         )
         self.prior = SymmetricPrior(
             self.spaces, sigma=enc.prior_sigma, grid_range=enc.prior_range, learn=enc.learn_prior

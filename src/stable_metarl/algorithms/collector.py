@@ -23,6 +23,7 @@ class Rollout:
     posterior_probs: torch.Tensor  # (B, H+1, C*K)
     task_index: np.ndarray  # (B, H) active task of non-stationary schedules
     noise: torch.Tensor  # (B, noise_dim) the episode's latent-sampling noise
+    component_means: torch.Tensor | None = None  # (B, H+1, C*K, n): every component's mean
 
     @property
     def returns(self) -> torch.Tensor:
@@ -58,6 +59,7 @@ def rollout(
     encs = torch.zeros(B, H + 1, agent.task_rep.dim)
     n = agent.spaces.latent.dim
     means = torch.zeros(B, H + 1, n)
+    component_means = torch.zeros(B, H + 1, agent.spaces.num_channels * agent.spaces.num_clusters, n)
     probs = torch.zeros(B, H + 1, agent.spaces.num_channels * agent.spaces.num_clusters)
     task_index = np.zeros((B, H), dtype=np.int64)
     agent.eval()
@@ -75,7 +77,8 @@ def rollout(
         flat_p = post.probs.reshape(B, -1)
         best = flat_p.argmax(-1)
         encs[:, t], probs[:, t] = enc, flat_p
-        means[:, t] = post.means.reshape(B, -1, n)[torch.arange(B), best]
+        component_means[:, t] = post.means.reshape(B, -1, n)
+        means[:, t] = component_means[torch.arange(B), t, best]
         if t == H:
             break
         # The symmetric fixed point (SPEC §4): a deterministic equivariant policy at x=0 with a
@@ -95,4 +98,4 @@ def rollout(
             context = torch.cat([context[:, 1:], step[:, None]], dim=1)
         obs = next_obs
     agent.train()
-    return Rollout(out_obs, out_act, out_rew, out_next, encs, means, probs, task_index, noise)
+    return Rollout(out_obs, out_act, out_rew, out_next, encs, means, probs, task_index, noise, component_means)

@@ -30,7 +30,7 @@ from stable_metarl.envs import make_env
 from stable_metarl.envs.batched import BatchedToyEnv
 from stable_metarl.envs.nonstationary import NonStationaryEnv
 from stable_metarl.eval.evaluator import evaluate
-from stable_metarl.eval.metrics import stability
+from stable_metarl.eval.metrics import stability, time_to_threshold
 from stable_metarl.replay import EpisodicReplay
 from stable_metarl.sac.trainer import NonFiniteLossError
 from stable_metarl.utils.io import atomic_write_text
@@ -220,6 +220,15 @@ def summarize(cfg: ExperimentConfig, metrics: list[dict], wall_s: float) -> dict
             key = f"eval/{split}_protocol_return"
             summary[f"{split}_protocol"]["returns"] = [m[key] for m in evals if key in m]
     summary["eval_epochs"] = [m["epoch"] for m in evals]
+    summary["eval_env_steps"] = [m["env_steps"] for m in evals]
+    # runs logged before records kept their wall clock have none
+    walls = [m["wall_clock_s"] for m in evals] if all("wall_clock_s" in m for m in evals) else None
+    summary["eval_wall_clock_s"] = walls
+    for split in ("test", "ood"):
+        if split in summary:
+            summary[split]["time_to_threshold"] = time_to_threshold(
+                summary[split]["scores"], summary["eval_env_steps"], walls
+            )
     summary["group"] = cfg.env.group
     summary["algorithm"] = cfg.train.algorithm
     summary["env"] = cfg.env.name
@@ -239,6 +248,12 @@ def _summary_markdown(summary: dict) -> str:
                 f"- {split}: final normalised score {s['final_score']:.3f}, peak {s['peak']:.3f}, "
                 f"last-20% mean {s['last_window']:.3f}, stability {s['stability']:.3f}"
             )
+    for split in ("test", "ood"):
+        for thr, hit in summary.get(split, {}).get("time_to_threshold", {}).items():
+            when = "never" if hit["env_steps"] is None else f"{hit['env_steps']} env steps"
+            if hit.get("wall_clock_s") is not None:
+                when += f", {hit['wall_clock_s']:.0f} s"
+            lines.append(f"- {split} score >= {thr} first at: {when}")
     return "\n".join(lines) + "\n"
 
 
@@ -291,6 +306,8 @@ class TrainingRun:
                 f"training diverged: {err} in epoch {exp.epoch + 1}; the last good checkpoint "
                 f"(epoch {exp.epoch}) is kept at {self.ckpt}"
             ) from err
+        # cumulative, resumed runs included: what time-to-threshold reads
+        record["wall_clock_s"] = self.wall_before + time.perf_counter() - self.start
         self.metrics.append(record)
         with self.metrics_path.open("a") as f:
             f.write(json.dumps(record) + "\n")

@@ -153,6 +153,8 @@ class Toy1D(ToyMetaEnv):
 
     dim = 1
     families = (GOAL,)
+    #: analyses of stable_metarl.eval.evaluator.ANALYSES that apply to its evaluation episodes
+    evaluation_analyses = ("goal_inference",)
 
     def _sample_target(self, family, split, rng):
         g = _uniform_half_open(rng, self.target_bound[GOAL], 1)

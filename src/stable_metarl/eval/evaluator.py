@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from stable_metarl.algorithms.collector import Rollout, rollout
+from stable_metarl.eval.goal_inference import goal_inference
 from stable_metarl.eval.metrics import normalized_score
+
+#: analyses an env can ask for (its ``evaluation_analyses``): (agent, rollout, tasks) -> scalars,
+#: merged into that split's results; they read the STABLE encoder and decoders, so agents without
+#: them (PEARL) and agents told the task (the oracle, whose encoder is never trained) skip them
+ANALYSES = {"goal_inference": goal_inference}
 
 
 def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool) -> tuple[dict, dict[str, Rollout]]:
@@ -16,6 +22,9 @@ def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool)
             agent, env.batched(len(tasks)), tasks, deterministic=True, stochastic_first_action=stochastic_first_action
         )
         results[split] = rollout_results(env, tasks, ro)
+        if hasattr(agent, "decoder") and not agent.encodings_fixed:
+            for name in getattr(env, "evaluation_analyses", ()):
+                results[split].update(ANALYSES[name](agent, ro, tasks))
         rollouts[split] = ro
     return results, rollouts
 

@@ -68,3 +68,39 @@ def stratified_bootstrap_ci_ragged(per_seed, stat=iqm, reps: int = 2000, alpha: 
         drawn = [per_seed[j] for j in rng.integers(0, len(per_seed), len(per_seed))]
         stats[i] = stat(np.concatenate([s[rng.integers(0, s.size, s.size)] for s in drawn]))
     return float(np.quantile(stats, alpha / 2)), float(np.quantile(stats, 1 - alpha / 2))
+
+
+#: the score levels whose first crossing measures sample efficiency (SPEC §6)
+THRESHOLDS = (0.9, 0.95)
+
+
+def time_to_threshold(scores, env_steps, wall_clock_s=None, thresholds=THRESHOLDS) -> dict[str, dict]:
+    """{"0.9": {"env_steps": n, "wall_clock_s": t}, ...} at the first evaluation whose score is at
+    least each threshold; None for both where the run never gets there (a "never").
+    ``scores``, ``env_steps`` and ``wall_clock_s`` are per evaluation, in order."""
+    s = np.asarray(scores, dtype=np.float64)
+    if len(env_steps) != s.size or (wall_clock_s is not None and len(wall_clock_s) != s.size):
+        raise ValueError(
+            f"time_to_threshold: {s.size} scores but {len(env_steps)} env-step counts"
+            + ("" if wall_clock_s is None else f" and {len(wall_clock_s)} wall clocks")
+        )
+    out = {}
+    for thr in thresholds:
+        hit = np.flatnonzero(s >= thr)
+        i = int(hit[0]) if hit.size else None
+        out[f"{thr:g}"] = {
+            "env_steps": None if i is None else int(env_steps[i]),
+            "wall_clock_s": None if i is None or wall_clock_s is None else float(wall_clock_s[i]),
+        }
+    return out
+
+
+def median_time_to_threshold(per_seed: list[dict], key: str = "env_steps") -> dict:
+    """Median over the seeds of one threshold's ``key``, a never counting as infinitely late (so
+    the median itself is None when half the seeds or more never got there), and how many did."""
+    values = [r[key] for r in per_seed]
+    reached = sorted(v for v in values if v is not None)
+    n = len(values)
+    padded = reached + [float("inf")] * (n - len(reached))
+    med = float(np.median(padded)) if n else float("inf")
+    return {"median": None if not np.isfinite(med) else med, "reached": len(reached), "seeds": n}

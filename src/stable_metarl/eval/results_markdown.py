@@ -63,6 +63,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 f"{_stab(row['test'])} | {_stab(row['ood'])} | {row['env_steps']} | "
                 f"{row['wall_clock_s_mean'] / 60:.1f} min |"
             )
+        lines += _sample_efficiency_table(rows)
         if env == "cheetah-vel":
             lines.append("")
             lines.append(
@@ -171,6 +172,45 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
     if "coverage" in suite:
         lines += _coverage_table(suite["coverage"])
     return "\n".join(lines) + "\n"
+
+
+def _time_cell(hit: dict, unit: str) -> str:
+    """'median (reached/seeds)', the median in thousands of env steps or in seconds."""
+    if hit["median"] is None:
+        return f"never ({hit['reached']}/{hit['seeds']})"
+    value = f"{hit['median'] / 1000:.0f} k" if unit == "steps" else f"{hit['median']:.0f} s"
+    return f"{value} ({hit['reached']}/{hit['seeds']})"
+
+
+def _sample_efficiency_table(rows: dict) -> list[str]:
+    """Env steps (and wall clock, where runs logged it) to the first evaluation at each
+    threshold, median over seeds with how many got there; the oracle is the reference row."""
+    scored = {k: r for k, r in rows.items() if r["test"].get("time_to_threshold") and not k.endswith("_protocol")}
+    if not scored:
+        return []
+    thresholds = list(next(iter(scored.values()))["test"]["time_to_threshold"])
+    header = " | ".join(f"{split} ≥ {t}" for split in ("test", "OOD") for t in thresholds)
+    lines = [
+        "",
+        "Sample efficiency: env steps to the first evaluation at each score, median over seeds "
+        "(seeds that got there / seeds; a seed that never did counts as infinitely late), and below "
+        "them the wall clock per run where the runs logged it.",
+        "",
+        f"| method | {header} |",
+        "|---|" + "---|" * (2 * len(thresholds)),
+    ]
+    for row in scored.values():
+        cells, walls = [], []
+        for split in ("test", "ood"):
+            for t in thresholds:
+                hit = row[split]["time_to_threshold"][t]
+                cells.append(_time_cell(hit["env_steps"], "steps"))
+                walls.append(_time_cell(hit["wall_clock_s"], "s") if "wall_clock_s" in hit else "—")
+        label = row["label"] + (" (reference)" if "oracle" in row["label"].lower() else "")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        if any(w != "—" for w in walls):
+            lines.append("| ↳ wall clock | " + " | ".join(walls) + " |")
+    return lines
 
 
 def _coverage_summary(cov: dict) -> str:

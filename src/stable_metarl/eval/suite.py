@@ -30,7 +30,15 @@ from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.claims import claim_job, release_job
 from stable_metarl.eval.coverage import PLANNED_SEEDS, coverage
-from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci, stratified_bootstrap_ci_ragged
+from stable_metarl.eval.metrics import (
+    THRESHOLDS,
+    iqm,
+    median_time_to_threshold,
+    stability,
+    stratified_bootstrap_ci,
+    stratified_bootstrap_ci_ragged,
+    time_to_threshold,
+)
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.utils.io import atomic_write_text
 
@@ -203,6 +211,8 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
         "wall_clock_s": s["wall_clock_s"],
         "env_steps": s.get("env_steps", 0),
         "eval_epochs": s["eval_epochs"],
+        "eval_env_steps": s["eval_env_steps"],
+        "eval_wall_clock_s": s["eval_wall_clock_s"],
         "run_dir": str(run_dir),
         "config": cfg.to_dict(),  # what a later suite run checks before reusing this result
     }
@@ -217,6 +227,7 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
             "task_returns_mean": final[split]["return"],
             "task_returns": final[split]["returns"],
             "return_curve": s[split].get("returns", []),
+            "time_to_threshold": s[split]["time_to_threshold"],
         }
         if "protocol_scores" in final[split]:
             out[f"{split}_protocol"] = {
@@ -355,6 +366,31 @@ def _task_matrix(rows: list[dict], field: str) -> np.ndarray:
     return np.array([r[field][:n_tasks] for r in rows], dtype=np.float64)
 
 
+def result_time_to_threshold(result: dict, key: str) -> dict:
+    """A result's time to each threshold on split ``key``; for results written before they
+    kept it, from the curve, with env steps from the eval epochs (every epoch collects alike)
+    and no wall clock."""
+    split = result[key]
+    if "time_to_threshold" in split:
+        return split["time_to_threshold"]
+    per_epoch = result["env_steps"] / result["eval_epochs"][-1] if result["eval_epochs"] else 0
+    return time_to_threshold(split["curve"], [int(round(e * per_epoch)) for e in result["eval_epochs"]])
+
+
+def threshold_aggregate(results: list[dict], key: str) -> dict:
+    """{threshold: {"env_steps": median and seeds reached, "wall_clock_s": the same}}; a seed
+    that never got there counts as infinitely late, so a median over a minority is None."""
+    hits = [result_time_to_threshold(r, key) for r in results if key in r]
+    out = {}
+    for thr in (f"{t:g}" for t in THRESHOLDS):
+        per_seed = [h[thr] for h in hits]
+        out[thr] = {"env_steps": median_time_to_threshold(per_seed, "env_steps")}
+        timed = [h["wall_clock_s"] is not None for h in per_seed]
+        if any(timed) and all(t or h["env_steps"] is None for t, h in zip(timed, per_seed, strict=True)):
+            out[thr]["wall_clock_s"] = median_time_to_threshold(per_seed, "wall_clock_s")
+    return out
+
+
 def split_aggregate(results: list[dict], key: str) -> dict:
     rows = [r[key] for r in results if key in r]
     if not rows:
@@ -373,6 +409,8 @@ def split_aggregate(results: list[dict], key: str) -> dict:
     stab = [x for x in (stability(r["curve"])["stability"] for r in rows) if np.isfinite(x)]
     if stab:
         agg.update(stability_median=float(np.median(stab)), stability_min=float(np.min(stab)))
+    if agg["measure"] == "score":
+        agg["time_to_threshold"] = threshold_aggregate(results, key)
     return agg
 
 

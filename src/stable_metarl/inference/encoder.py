@@ -10,6 +10,7 @@ from torch.nn import functional as F
 
 from stable_metarl.inference.spaces import AgentSpaces
 from stable_metarl.nn import EquivariantGRU, EquivariantLinear, EquivariantMLP, regular_hidden
+from stable_metarl.symmetry import direct_sum
 
 MIN_VARIANCE = 1e-6
 
@@ -52,6 +53,7 @@ class MixtureEncoder(nn.Module):
         reward_change_scale: float = 1.0,
         tie_orbits: bool = False,
         input_layers: int = 0,
+        reward_gradient_scale: float = 0.0,
     ) -> None:
         super().__init__()
         self.spaces = spaces
@@ -72,6 +74,14 @@ class MixtureEncoder(nn.Module):
         )
         self.register_buffer("input_scale", scale, persistent=False)
         self.mask_index = 2 * d + a + 1
+        self.state_dim = d
+        # The step's displacement times its reward change, (s' - s)(r - r_prev): a finite-difference
+        # estimate of the reward's gradient, which points toward a goal. It carries the task's side
+        # in the state's representation (L_g ds times an invariant), so the GRU gets the product
+        # that reveals the side as an input instead of having to learn it with its nonlinearities;
+        # an equivariant GRU learns that product slowly (the side is what it must infer, and the
+        # training goals cannot teach it a fixed answer).
+        self.reward_gradient_scale = float(reward_gradient_scale)
         h_rep = regular_hidden(spaces.group, hidden)
         # Optional ReLU layers on each transition before the GRU. Reading the task's side from a
         # transition takes products of sign-carrying inputs with invariant ones (sign(x) |r|),
@@ -79,6 +89,8 @@ class MixtureEncoder(nn.Module):
         # symmetric problem an equivariant GRU faces (benchmarks/regression_probe.py).
         self.features = None
         gru_in = spaces.transition
+        if self.reward_gradient_scale > 0:
+            gru_in = direct_sum(gru_in, spaces.state)
         if input_layers > 0:
             self.features = nn.Sequential(EquivariantMLP(gru_in, [h_rep] * (input_layers - 1), h_rep), nn.ReLU())
             gru_in = h_rep
@@ -130,6 +142,10 @@ class MixtureEncoder(nn.Module):
     def gru_input(self, transitions: torch.Tensor) -> torch.Tensor:
         """Transitions (..., D_tr) -> what the GRU reads: scaled, then through the input layers."""
         x = transitions * self.input_scale
+        if self.reward_gradient_scale > 0:
+            d = self.state_dim
+            displacement = transitions[..., -2 - d : -2] - transitions[..., :d]
+            x = torch.cat([x, self.reward_gradient_scale * displacement * transitions[..., -1:]], dim=-1)
         if self.features is None:
             return x
         mask = transitions[..., self.mask_index, None]  # a padded step stays a zero input

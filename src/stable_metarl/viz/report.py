@@ -81,8 +81,32 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
         scores += "".join(f" | {(x.get('returns') or [nan])[-1]:.1f}" for x in (t, o))
         method = run_label(rd, s).split(" / ", 1)[1]
         lines.append(f"| {rd.name} | {s['env']} | {method} | {s['seed']} | {scores} | {s['wall_clock_s']:.0f} |")
+    lines += _threshold_lines(rows)
     lines += ["", f"Trajectories and encodings: first run ({run_dirs[0]}), deterministic policy, zero-shot.", ""]
     return lines, figs
+
+
+def _threshold_lines(rows: list[tuple[Path, dict]]) -> list[str]:
+    """Env steps and wall clock to each run's first evaluation at each score threshold."""
+    timed = [(rd, s) for rd, s in rows if "time_to_threshold" in s.get("test", {})]
+    if not timed:
+        return []
+    thresholds = list(timed[0][1]["test"]["time_to_threshold"])
+    header = " | ".join(f"{split} ≥ {t}" for split in ("test", "OOD") for t in thresholds)
+    lines = ["", "Time to threshold (first evaluation at the score; env steps, wall clock):", ""]
+    lines += [f"| run | {header} |", "|---|" + "---|" * (2 * len(thresholds))]
+    for rd, s in timed:
+        cells = []
+        for split in ("test", "ood"):
+            for t in thresholds:
+                hit = s.get(split, {}).get("time_to_threshold", {}).get(t, {})
+                if hit.get("env_steps") is None:
+                    cells.append("never")
+                else:
+                    wall = hit.get("wall_clock_s")
+                    cells.append(f"{hit['env_steps'] / 1000:.0f} k" + ("" if wall is None else f", {wall:.0f} s"))
+        lines.append(f"| {rd.name} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def result_records(result: dict) -> list[dict]:
