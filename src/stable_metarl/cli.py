@@ -3,20 +3,25 @@
 stable-metarl train --preset toy1d [--run-dir DIR] [--resume] [key=value ...]
 stable-metarl eval RUN_DIR
 stable-metarl sweep --preset toy1d --space toy1d_report --sampler tpe --trials 16 --seeds 2 [key=value ...]
-stable-metarl demo            # short Toy1D run, prints where its report is
+stable-metarl demo            # STABLE and the trivial-group baseline on Toy1D side by side, one per core
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 from stable_metarl.config import ConfigError, apply_overrides, load_preset, parse_overrides
 
-DEMO_OVERRIDES = {"train.epochs": 10, "train.eval_interval": 2, "train.policy_steps": 512, "train.recon_steps": 64}
+#: the demo trains the main preset as it is, for fewer epochs
+DEMO_EPOCHS = 10
+#: the demo's two agents: the same code, the declared symmetry or none
+DEMO_AGENTS = {"stable": "declared", "trivial": "trivial"}
 
 
 def _train(args) -> int:
@@ -92,14 +97,34 @@ def _sweep(args) -> int:
 
 
 def _demo(args) -> int:
-    args.preset, args.resume, args.quiet = "toy1d", False, False
-    args.overrides = [f"{k}={v}" for k, v in DEMO_OVERRIDES.items()] + list(args.overrides)
-    args.run_dir = args.run_dir or "runs/demo"
-    code = _train(args)
-    if code == 0:
-        args.run_dirs, args.out = [args.run_dir], None
-        code = _report(args)
-    return code
+    """Train STABLE and the trivial-group baseline on the toy1d preset at once (one process per
+    core), then print both agents' scores on the training side and on the mirrored goals, and
+    write one report with both agents' trajectories."""
+    root = Path(args.run_dir or "runs/demo")
+    procs = {}
+    for name, group in DEMO_AGENTS.items():
+        run_dir = root / name
+        if run_dir.exists():
+            shutil.rmtree(run_dir)  # the demo always starts fresh
+        cmd = [sys.executable, "-m", "stable_metarl.cli", "train", "--preset", "toy1d", "--run-dir", str(run_dir)]
+        cmd += ["--quiet", f"env.group={group}", f"train.epochs={DEMO_EPOCHS}", "train.threads=1", *args.overrides]
+        procs[name] = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    print(f"training STABLE and the trivial-group baseline on toy1d, {DEMO_EPOCHS} epochs each, one per core")
+    t0 = time.perf_counter()
+    errors = {name: p.communicate()[1] for name, p in procs.items()}
+    failed = [name for name, p in procs.items() if p.returncode != 0]
+    if failed:
+        for name in failed:
+            print(f"error: the {name} run failed:\n{errors[name].strip()}", file=sys.stderr)
+        return procs[failed[0]].returncode
+    print(f"both done in {time.perf_counter() - t0:.0f} s\n")
+    print("| agent | test score (goals on the training side) | OOD score (mirrored goals, never seen) |")
+    print("|---|---|---|")
+    for name in DEMO_AGENTS:
+        summary = json.loads((root / name / "summary.json").read_text())
+        print(f"| {name} | {summary['test']['final_score']:.3f} | {summary['ood']['final_score']:.3f} |")
+    args.run_dirs, args.out = [root / name for name in DEMO_AGENTS], root / "report"
+    return _report(args)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-baseline", action="store_true", help="do not run the preset's own values as the first trial")
     p.add_argument("overrides", nargs="*", help="key=value overrides of the preset (e.g. train.epochs=20)")
     p.set_defaults(fn=_sweep)
-    p = sub.add_parser("demo", help="a short Toy1D training run")
+    p = sub.add_parser("demo", help="STABLE and the trivial-group baseline on Toy1D, side by side")
     p.add_argument("--run-dir")
     p.add_argument("overrides", nargs="*")
     p.set_defaults(fn=_demo)

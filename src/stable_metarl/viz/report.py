@@ -42,17 +42,21 @@ def _velocity_dt(env) -> float:
     return float(getattr(env, "step_size", None) or getattr(env, "dt", 1.0))
 
 
-def _episode_figures(run_dir: str | Path, out: Path) -> list[Path]:
+def _episode_figures(run_dir: str | Path, out: Path, suffix: str = "") -> list[Path]:
     """Position against goal, and the encoding, over one zero-shot episode per task of a run."""
     from stable_metarl.algorithms.stable import load_experiment
 
     exp = load_experiment(run_dir)
     _, rollouts = exp.evaluate()
-    positions = out / "positions_vs_goals.png"
+    positions = out / f"positions_vs_goals{suffix}.png"
     return [
         plots.positions_vs_goals(rollouts, exp.eval_tasks, positions, dt=_velocity_dt(exp.env)),
-        plots.encoding_over_episode(rollouts, exp.eval_tasks, out / "encoding.png"),
+        plots.encoding_over_episode(rollouts, exp.eval_tasks, out / f"encoding{suffix}.png"),
     ]
+
+
+#: runs of one report whose episodes are drawn (each run's figures are two PNGs)
+EPISODE_FIGURE_RUNS = 4
 
 
 def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]]:
@@ -66,7 +70,8 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
         plots.learning_curves(groups, out / "score_vs_epoch.png", "epoch"),
         plots.learning_curves(groups, out / "score_vs_env_steps.png", "env_steps"),
     ]
-    figs += _episode_figures(run_dirs[0], out)
+    for i, rd in enumerate(run_dirs[:EPISODE_FIGURE_RUNS]):  # the first run's figures keep the plain names
+        figs += _episode_figures(rd, out, "" if i == 0 else f"_{rd.name}")
     lines = [
         "| run | env | method | seed | test final | OOD final | test stability | test return | OOD return "
         "| wall clock s |",
@@ -82,7 +87,8 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
         method = run_label(rd, s).split(" / ", 1)[1]
         lines.append(f"| {rd.name} | {s['env']} | {method} | {s['seed']} | {scores} | {s['wall_clock_s']:.0f} |")
     lines += _threshold_lines(rows)
-    lines += ["", f"Trajectories and encodings: first run ({run_dirs[0]}), deterministic policy, zero-shot.", ""]
+    drawn = ", ".join(str(rd) for rd in run_dirs[:EPISODE_FIGURE_RUNS])
+    lines += ["", f"Trajectories and encodings of {drawn} (in that order), deterministic policy, zero-shot.", ""]
     return lines, figs
 
 
