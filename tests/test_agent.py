@@ -48,7 +48,9 @@ def posterior_reps(sp):
 
 
 @pytest.mark.parametrize("case", CASES)
-@pytest.mark.parametrize("tie_orbits,input_layers,gradient", [(False, 0, 0), (True, 0, 0), (False, 2, 0), (False, 0, 3)])
+@pytest.mark.parametrize(
+    "tie_orbits,input_layers,gradient", [(False, 0, 0), (True, 0, 0), (False, 2, 0), (False, 0, 3)]
+)
 def test_encoder_equivariant(case, tie_orbits, input_layers, gradient):
     sp = spaces_for(case)
     enc = MixtureEncoder(
@@ -420,3 +422,15 @@ def test_trivial_group_agent_is_plain():
     n_plain = sum(p.numel() for p in agent.sac.critic.parameters())
     n_eq = sum(p.numel() for p in eq.sac.critic.parameters())
     assert n_eq < n_plain  # equivariant weights are shared across the group
+
+
+def test_reward_gradient_input_is_displacement_times_reward_change():
+    sp = spaces_for("toy2d-C4")
+    enc = MixtureEncoder(sp, 16, reward_gradient_scale=3.0)
+    d, a = sp.state.dim, sp.action.dim
+    tr = torch.randn(4, sp.transition.dim)
+    s, s_next, dr = tr[:, :d], tr[:, d + a + 1 : 2 * d + a + 1], tr[:, -1:]
+    x = enc.gru_input(tr)
+    assert x.shape[-1] == sp.transition.dim + d
+    assert torch.allclose(x[:, -d:], 3.0 * (s_next - s) * dr)
+    assert torch.allclose(x[:, :-d], tr * enc.input_scale)  # the transition itself, scaled as without it

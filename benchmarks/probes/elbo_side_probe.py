@@ -34,7 +34,8 @@ def side_probe(exp: Experiment, rows: torch.Tensor, steps=(2, 5, 20, 200)) -> di
     post = agent.posterior_at(replay, rows, times)
     agent.encoder.train()
     N, M, C, K, n = post.means.shape
-    ro = SimpleNamespace(component_means=post.means.reshape(N, M, C * K, n), posterior_probs=post.probs.reshape(N, M, -1))
+    means, probs = post.means.reshape(N, M, C * K, n), post.probs.reshape(N, M, C * K)
+    ro = SimpleNamespace(component_means=means, posterior_probs=probs)
     tasks = [exp.train_tasks[int(i)] for i in replay.task_id[rows]]
     out = goal_inference(agent, ro, tasks, steps=range(M))
     return {k.rsplit("_t", 1)[0] + f"_t{steps[int(k.rsplit('_t', 1)[1])]}": v for k, v in out.items()}
@@ -60,8 +61,12 @@ def main(argv=None) -> int:
         if step % args.every == 0:
             probe = side_probe(exp, rows)
             curve.append({"step": step, **probe})
-            print(f"step {step:5d}  " + "  ".join(f"{k} {v:.2f}" for k, v in probe.items())
-                  + f"  ({time.perf_counter() - t0:.0f} s)", flush=True)
+            print(
+                f"step {step:5d}  "
+                + "  ".join(f"{k} {v:.2f}" for k, v in probe.items())
+                + f"  ({time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
     if args.out:
         atomic_write_text(args.out, json.dumps({"preset": args.preset, "overrides": args.overrides, "curve": curve}))
     return 0
