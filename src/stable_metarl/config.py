@@ -172,6 +172,9 @@ class TrainConfig:
     #: (benchmarks/results/suite_pilots/README.md)
     channel_slots: bool = False
     oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
+    #: policy_input="sample": z = mean + latent_noise * std * eps of the sampled component (1: a
+    #: posterior sample; 0: its mean; the component itself is always sampled)
+    latent_noise: float = 1.0
     grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
     grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis
     #: policy_input="grid": std, in grid spacings, of the Gaussian each mixture component is
@@ -266,6 +269,7 @@ class ExperimentConfig:
             "train.grid_smoothing": self.train.grid_smoothing,
             "encoder.input_layers": self.encoder.input_layers,
             "encoder.reward_gradient_scale": self.encoder.reward_gradient_scale,
+            "train.latent_noise": self.train.latent_noise,
         }.items():
             if value < 0:
                 raise ConfigError(f"{key}={value!r}: expected a value >= 0")

@@ -65,6 +65,8 @@ class StableAgent(nn.Module):
             grid_smoothing=cfg.train.grid_smoothing,
             confidence=cfg.train.sample_confidence,
             channel_slots=cfg.train.channel_slots,
+            oracle_scale=cfg.train.oracle_scale,
+            latent_noise=cfg.train.latent_noise,
         )
         sac_spaces, encoding = self.spaces, self.task_rep.rep
         if not sac.equivariant:  # ablation: the same encodings into plain policy and critics

@@ -27,10 +27,15 @@ class TaskRepresentation:
         oracle_scale: float = 0.2,
         confidence: bool = False,
         channel_slots: bool = False,
+        latent_noise: float = 1.0,
     ) -> None:
         if mode not in ("sample", "belief", "grid", "oracle"):
             raise ValueError(f"policy_input={mode!r}: expected 'sample', 'belief', 'grid' or 'oracle'")
         self.spaces, self.mode, self.oracle_scale = spaces, mode, oracle_scale
+        # ``sample``: z = mean + latent_noise * std * eps. The Gumbel draw of the component is
+        # what breaks the mirror symmetry; the Gaussian part only offsets the goal the policy
+        # reads, by the same std-sized amount for the whole episode (noise is drawn per episode)
+        self.latent_noise = float(latent_noise)
         # ``sample`` + confidence: also the sampled component's probability (invariant) and log-std
         # (abs of the latent rep). A bare sample looks the same whether it came from the prior at
         # the episode start or from a sharp posterior; near the start state the policy then learns
@@ -122,7 +127,7 @@ class TaskRepresentation:
             mean = post.means.reshape(B, C * K, n)[torch.arange(B), idx]
             var = post.vars.reshape(B, C * K, n)[torch.arange(B), idx]
             c = torch.nn.functional.one_hot(idx // K, C).to(mean.dtype)
-            z = mean + var.sqrt() * eps
+            z = mean + self.latent_noise * var.sqrt() * eps
             out = [c, (c[:, :, None] * z[:, None, :]).reshape(B, C * n) if self.channel_slots else z]
             if self.confidence:
                 out += [flat[torch.arange(B), idx][:, None], 0.5 * torch.log(var)]
