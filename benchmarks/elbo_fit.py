@@ -3,7 +3,7 @@
 Collects a preset's warm-up epochs (held random actions, as in training), then runs ELBO steps
 on that fixed buffer and prints the reconstruction and KL terms. Comparing ``env.group=declared``
 with ``env.group=trivial`` separates a capacity or symmetry problem of the equivariant encoder
-from one of the RL loop (how the Toy2D preset's encoder width was chosen, issue 6). With several
+from one of the RL loop (how the Toy2D preset's encoder width was chosen). With several
 task channels it also prints q(c) per task family over the buffer's second half-episodes, and
 the separation (1 = each family its own channel, 1/C = none), as the suite does for Toy1D-multi.
 

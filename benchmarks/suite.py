@@ -1,4 +1,4 @@
-"""STABLE against PEARL, TIGR-style, the oracle and the ablations on every environment (issue 6).
+"""STABLE against PEARL, TIGR-style, the oracle and the ablations on every environment.
 
 Resumable and parallel-safe: a (env, method, seed) result already in benchmarks/results/suite/
 is never rerun, a killed run resumes from its checkpoint, and ``--shard k/n`` lets n processes

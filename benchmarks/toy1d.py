@@ -1,4 +1,4 @@
-"""Toy1D: equivariant STABLE vs the same agent with the trivial group, 5 seeds each (issue 5).
+"""Toy1D: equivariant STABLE vs the same agent with the trivial group, 5 seeds each.
 
 Resumable and parallel-safe: each (group, seed) writes benchmarks/results/toy1d/<group>_seed<k>.json
 when it finishes and is skipped when that file exists; benchmarks/results/toy1d.json aggregates

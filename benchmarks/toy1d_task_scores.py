@@ -1,4 +1,4 @@
-"""Per-task scores of finished Toy1D runs: where the task-mean score is lost (issue 5).
+"""Per-task scores of finished Toy1D runs: where the task-mean score is lost.
 
 The normalised score of a goal near 0 is unbounded below (standing still costs little there, so
 a detour costs many times the oracle's gap), so a few small goals can decide a run's task mean.

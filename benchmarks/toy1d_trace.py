@@ -1,4 +1,4 @@
-"""Trace a finished Toy1D run's evaluation episodes on its smallest test goals (issue 5 diagnosis).
+"""Trace a finished Toy1D run's evaluation episodes on its smallest test goals.
 
 Prints, for the ``--goals`` test tasks nearest the origin, the position x, the action a, the
 policy's latent sample z and the cluster probabilities at a few steps, and writes them to

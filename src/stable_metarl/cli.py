@@ -19,7 +19,7 @@ from pathlib import Path
 from stable_metarl.config import ConfigError, apply_overrides, load_preset, parse_overrides
 
 #: the demo trains the main preset as it is, for fewer epochs
-DEMO_EPOCHS = 10
+DEMO_EPOCHS = 16
 #: the demo's two agents: the same code, the declared symmetry or none
 DEMO_AGENTS = {"stable": "declared", "trivial": "trivial"}
 

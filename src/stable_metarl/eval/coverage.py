@@ -1,4 +1,4 @@
-"""How much of the suite's plan is on disk, and what the rest would cost to run (issue 6).
+"""How much of the suite's plan is on disk, and what the rest would cost to run.
 
 The plan is every method on every env with ``PLANNED_SEEDS[env]`` seeds. A missing run's cost is
 estimated from measured wall clocks only, in this order: the method's own runs on that env; its

@@ -1,5 +1,5 @@
 # Toy1D (the report's main environment): goals in (0, 25] for training, mirrored goals for OOD.
-# What made the equivariant agent learn (benchmarks/results/toy1d_diagnostics, the issue 5 note):
+# What made the equivariant agent learn (benchmarks/results/toy1d_diagnostics):
 # the EM objective (a confident wrong side still gets corrected), decoding the whole episode
 # (the belief must predict where rewards will be), the reward change as an encoder input, and
 # warm-up episodes that hold one random action (data that show the goal's side); and, a library
