@@ -328,3 +328,32 @@ def test_every_shipped_preset_loads_and_names_a_registered_env(preset):
 
     cfg = load_preset(preset)
     assert cfg.env.name in ENV_IDS
+
+
+def test_demo_trains_both_agents_and_reports_them(tmp_path, capsys):
+    overrides = [f"{k}={v}" for k, v in {**TINY, "train.epochs": 2, "train.initial_recon_steps": 2}.items()]
+    assert main(["demo", "--run-dir", str(tmp_path), *overrides]) == 0
+    out = capsys.readouterr().out
+    for agent in ("stable", "trivial"):
+        summary = json.loads((tmp_path / agent / "summary.json").read_text())
+        assert summary["group"] == ("declared" if agent == "stable" else "trivial")
+        assert f"| {agent} | {summary['test']['final_score']:.3f} | {summary['ood']['final_score']:.3f} |" in out
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "positions_vs_goals.png" in report and "positions_vs_goals_trivial.png" in report  # both agents' episodes
+    assert (tmp_path / "report" / "positions_vs_goals_trivial.png").stat().st_size > 0
+
+
+def test_summary_records_time_to_threshold_and_wall_clock(tmp_path):
+    res = train(tiny_cfg(), tmp_path / "run", progress=False)
+    metrics = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    walls = [m["wall_clock_s"] for m in metrics]
+    assert walls == sorted(walls) and walls[0] > 0  # cumulative
+    s = res.summary
+    assert s["eval_env_steps"] == [m["env_steps"] for m in metrics if "eval/test_score" in m]
+    for split in ("test", "ood"):
+        scores = s[split]["scores"]
+        for thr, hit in s[split]["time_to_threshold"].items():
+            first = next((i for i, v in enumerate(scores) if v >= float(thr)), None)
+            assert hit["env_steps"] == (None if first is None else s["eval_env_steps"][first])
+    assert "first at:" in (tmp_path / "run" / "summary.md").read_text()
+    assert "eval/test_side_prob_t5" in metrics[-1] and "eval/ood_goal_error_t20" in metrics[-1]  # Toy1D's probe
