@@ -385,8 +385,8 @@ def threshold_aggregate(results: list[dict], key: str) -> dict:
     for thr in (f"{t:g}" for t in THRESHOLDS):
         per_seed = [h[thr] for h in hits]
         out[thr] = {"env_steps": median_time_to_threshold(per_seed, "env_steps")}
-        timed = [h["wall_clock_s"] is not None for h in per_seed]
-        if any(timed) and all(t or h["env_steps"] is None for t, h in zip(timed, per_seed, strict=True)):
+        # results written before runs logged their wall clock have none: no wall-clock median then
+        if per_seed and all(h["wall_clock_s"] is not None or h["env_steps"] is None for h in per_seed):
             out[thr]["wall_clock_s"] = median_time_to_threshold(per_seed, "wall_clock_s")
     return out
 
