@@ -366,13 +366,15 @@ def _task_matrix(rows: list[dict], field: str) -> np.ndarray:
     return np.array([r[field][:n_tasks] for r in rows], dtype=np.float64)
 
 
-def result_time_to_threshold(result: dict, key: str) -> dict:
+def result_time_to_threshold(result: dict, key: str) -> dict | None:
     """A result's time to each threshold on split ``key``; for results written before they
     kept it, from the curve, with env steps from the eval epochs (every epoch collects alike)
-    and no wall clock."""
+    and no wall clock; None for a result that keeps neither."""
     split = result[key]
     if "time_to_threshold" in split:
         return split["time_to_threshold"]
+    if "eval_epochs" not in result or "env_steps" not in result:
+        return None
     per_epoch = result["env_steps"] / result["eval_epochs"][-1] if result["eval_epochs"] else 0
     return time_to_threshold(split["curve"], [int(round(e * per_epoch)) for e in result["eval_epochs"]])
 
@@ -380,7 +382,9 @@ def result_time_to_threshold(result: dict, key: str) -> dict:
 def threshold_aggregate(results: list[dict], key: str) -> dict:
     """{threshold: {"env_steps": median and seeds reached, "wall_clock_s": the same}}; a seed
     that never got there counts as infinitely late, so a median over a minority is None."""
-    hits = [result_time_to_threshold(r, key) for r in results if key in r]
+    hits = [h for h in (result_time_to_threshold(r, key) for r in results if key in r) if h is not None]
+    if not hits:
+        return {}
     out = {}
     for thr in (f"{t:g}" for t in THRESHOLDS):
         per_seed = [h[thr] for h in hits]
@@ -409,8 +413,9 @@ def split_aggregate(results: list[dict], key: str) -> dict:
     stab = [x for x in (stability(r["curve"])["stability"] for r in rows) if np.isfinite(x)]
     if stab:
         agg.update(stability_median=float(np.median(stab)), stability_min=float(np.min(stab)))
-    if agg["measure"] == "score":
-        agg["time_to_threshold"] = threshold_aggregate(results, key)
+    times = threshold_aggregate(results, key) if agg["measure"] == "score" else {}
+    if times:
+        agg["time_to_threshold"] = times
     return agg
 
 
