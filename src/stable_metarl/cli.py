@@ -118,11 +118,16 @@ def _demo(args) -> int:
             print(f"error: the {name} run failed:\n{errors[name].strip()}", file=sys.stderr)
         return procs[failed[0]].returncode
     print(f"both done in {time.perf_counter() - t0:.0f} s\n")
-    print("| agent | test score (goals on the training side) | OOD score (mirrored goals, never seen) |")
-    print("|---|---|---|")
+    print("| agent | test score (goals on the training side) | OOD score (mirrored goals, never seen) "
+          "| env steps to OOD >= 0.9 |")  # fmt: skip
+    print("|---|---|---|---|")
     for name in DEMO_AGENTS:
         summary = json.loads((root / name / "summary.json").read_text())
-        print(f"| {name} | {summary['test']['final_score']:.3f} | {summary['ood']['final_score']:.3f} |")
+        hit = summary["ood"]["time_to_threshold"]["0.9"]["env_steps"]
+        print(
+            f"| {name} | {summary['test']['final_score']:.3f} | {summary['ood']['final_score']:.3f} "
+            f"| {'never' if hit is None else hit} |"
+        )
     args.run_dirs, args.out = [root / name for name in DEMO_AGENTS], root / "report"
     return _report(args)
 

@@ -70,8 +70,10 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
         plots.learning_curves(groups, out / "score_vs_epoch.png", "epoch"),
         plots.learning_curves(groups, out / "score_vs_env_steps.png", "env_steps"),
     ]
-    for i, rd in enumerate(run_dirs[:EPISODE_FIGURE_RUNS]):  # the first run's figures keep the plain names
-        figs += _episode_figures(rd, out, "" if i == 0 else f"_{rd.name}")
+    drawn_dirs = run_dirs[:EPISODE_FIGURE_RUNS]
+    unique = len({rd.name for rd in drawn_dirs}) == len(drawn_dirs)
+    for i, rd in enumerate(drawn_dirs):  # the first run's figures keep the plain names
+        figs += _episode_figures(rd, out, "" if i == 0 else f"_{rd.name}" if unique else f"_{i}")
     lines = [
         "| run | env | method | seed | test final | OOD final | test stability | test return | OOD return "
         "| wall clock s |",
@@ -87,7 +89,7 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
         method = run_label(rd, s).split(" / ", 1)[1]
         lines.append(f"| {rd.name} | {s['env']} | {method} | {s['seed']} | {scores} | {s['wall_clock_s']:.0f} |")
     lines += _threshold_lines(rows)
-    drawn = ", ".join(str(rd) for rd in run_dirs[:EPISODE_FIGURE_RUNS])
+    drawn = ", ".join(str(rd) for rd in drawn_dirs)
     lines += ["", f"Trajectories and encodings of {drawn} (in that order), deterministic policy, zero-shot.", ""]
     return lines, figs
 
