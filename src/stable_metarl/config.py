@@ -109,7 +109,7 @@ class SACConfig:
 
 @dataclass
 class PearlConfig:
-    """The PEARL baseline (train.algorithm=pearl; Rakelly et al. 2019, shared/reference/anchors.md)."""
+    """The PEARL baseline (train.algorithm=pearl; Rakelly et al. 2019)."""
 
     latent_dim: int = 5  #: dimension of z (reference: 5)
     hidden: int = 200  #: units per hidden layer of the per-transition encoder (reference: 200)

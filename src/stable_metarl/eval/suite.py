@@ -504,7 +504,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
 
 def is_suite_results(results_dir: Path) -> bool:
     """The plan's coverage and the staleness check belong to the suite's own results, a folder
-    results/suite (also when a worktree's copy of benchmarks/suite.py writes into main's); a
+    results/suite (also when another checkout's benchmarks/suite.py writes into it); a
     pilot's folder is a record of runs, some made with configs the suite no longer runs."""
     return Path(results_dir).resolve().parts[-2:] == ("results", "suite")
 

@@ -27,7 +27,7 @@ def check_finite(name: str, loss: torch.Tensor) -> None:
 
 def make_adam(params, lr: float) -> torch.optim.Optimizer:
     params = list(params)
-    try:  # fused Adam is 5-15 % faster on CPU (shared/reference/anchors.md)
+    try:  # fused Adam is 5-15 % faster on CPU
         return torch.optim.Adam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError):
         return torch.optim.Adam(params, lr=lr)
