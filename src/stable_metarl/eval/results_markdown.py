@@ -199,14 +199,14 @@ def _sample_efficiency_table(rows: dict) -> list[str]:
         f"| method | {header} |",
         "|---|" + "---|" * (2 * len(thresholds)),
     ]
-    for row in scored.values():
+    for name, row in scored.items():
         cells, walls = [], []
         for split in ("test", "ood"):
             for t in thresholds:
                 hit = row[split]["time_to_threshold"][t]
                 cells.append(_time_cell(hit["env_steps"], "steps"))
                 walls.append(_time_cell(hit["wall_clock_s"], "s") if "wall_clock_s" in hit else "—")
-        label = row["label"] + (" (reference)" if "oracle" in row["label"].lower() else "")
+        label = row["label"] + (" (reference)" if name == "oracle" else "")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
         if any(w != "—" for w in walls):
             lines.append("| ↳ wall clock | " + " | ".join(walls) + " |")
