@@ -22,8 +22,8 @@ from pathlib import Path
 
 import torch
 
-from stable_metarl.algorithms.collector import rollout
-from stable_metarl.algorithms.stable import Experiment
+from stable_metarl.algorithms.stable import StableExperiment
+from stable_metarl.collection import rollout
 from stable_metarl.config import ExperimentConfig, apply_overrides
 
 RESULTS = Path(__file__).parent / "results" / "train_throughput.json"
@@ -34,25 +34,25 @@ def measure(sac_steps: int, elbo_steps: int, repeats: int) -> dict:
         ExperimentConfig(),
         {"train.tasks_per_epoch": 100, "sac.hidden": 300, "env.num_train_tasks": 100, "train.buffer_episodes": 400},
     )
-    exp = Experiment(cfg)
+    exp = StableExperiment(cfg)
     tasks = exp.train_tasks
     collect = []
     for _ in range(repeats):
         t = time.perf_counter()
-        ro = rollout(exp.agent, exp.collector_env, tasks, deterministic=False, stochastic_first_action=False)
+        ro = rollout(exp.agent, exp.agent.belief(exp.collector_env), exp.collector_env, tasks, deterministic=False)
         collect.append(time.perf_counter() - t)
         exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.arange(100), ro.enc, ro.noise)
     steps = 100 * exp.collector_env.horizon
     t = time.perf_counter()
     for _ in range(elbo_steps):
-        exp.agent.elbo_step(exp.replay)
+        exp.elbo.step(exp.replay)
     elbo_s = time.perf_counter() - t
     t = time.perf_counter()
-    exp.agent.relabel_buffer(exp.replay)
+    exp.relabel()
     relabel_s = time.perf_counter() - t
     t = time.perf_counter()
     for _ in range(sac_steps):
-        exp.agent.sac.update(exp.agent.sac_batch(exp.replay))
+        exp.agent.sac.update(exp.sac_batch())
     sac_s = time.perf_counter() - t
     collect_s = statistics.median(collect)
     epoch_s = collect_s + elbo_s + relabel_s + sac_s

@@ -12,7 +12,7 @@ import math
 
 import torch
 
-from stable_metarl.algorithms.stable import make_experiment
+from stable_metarl.algorithms.runner import make_experiment
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 
 

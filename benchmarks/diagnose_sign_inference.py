@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.collector import rollout
-from stable_metarl.algorithms.stable import Experiment
+from stable_metarl.algorithms.stable import StableExperiment
+from stable_metarl.collection import rollout
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.utils.io import atomic_write_text
 
@@ -35,7 +35,7 @@ RESULTS = Path(__file__).parent / "results" / "diagnose_sign_inference.json"
 
 
 @torch.no_grad()
-def implied_sign_accuracy(exp: Experiment, goals: torch.Tensor, t: int = 150) -> tuple[float, float]:
+def implied_sign_accuracy(exp: StableExperiment, goals: torch.Tensor, t: int = 150) -> tuple[float, float]:
     n = exp.replay.size
     rows = torch.arange(n)
     post = exp.agent.posterior_at(exp.replay, rows, torch.full((n, 1), t))
@@ -50,7 +50,7 @@ def implied_sign_accuracy(exp: Experiment, goals: torch.Tensor, t: int = 150) ->
     return accuracy, probs.max(-1).values.mean().item()
 
 
-def scripted_episodes(exp: Experiment) -> None:
+def scripted_episodes(exp: StableExperiment) -> None:
     """Episodes that move at full speed in a random direction for 5-60 steps, then stand: the
     information about the goal's side is there, and a wrong side costs reconstruction."""
     from stable_metarl.envs.toy import toy_step
@@ -71,7 +71,7 @@ def scripted_episodes(exp: Experiment) -> None:
 
 
 @torch.no_grad()
-def decoded_side(exp: Experiment, goals: torch.Tensor, times=(20, 100)) -> dict:
+def decoded_side(exp: StableExperiment, goals: torch.Tensor, times=(20, 100)) -> dict:
     """The robust measure: each component's goal as its decoder sees it (the argmax over x of the
     decoded reward), and the posterior probability that the goal lies on its true side. (The
     sign of z itself says nothing: the decoder may map z > 0 to goals on either side.)"""
@@ -96,7 +96,7 @@ def decoded_side(exp: Experiment, goals: torch.Tensor, times=(20, 100)) -> dict:
 
 
 @torch.no_grad()
-def latent_sign_agreement(exp: Experiment, goals: torch.Tensor) -> list[float]:
+def latent_sign_agreement(exp: StableExperiment, goals: torch.Tensor) -> list[float]:
     """Share of episodes whose most likely component's z has the majority sign, at t=20 and 100
     (all training goals lie on one side, so a sign-consistent encoder scores 1.0)."""
     n = exp.replay.size
@@ -107,7 +107,7 @@ def latent_sign_agreement(exp: Experiment, goals: torch.Tensor) -> list[float]:
     return torch.maximum(frac, 1 - frac).tolist()
 
 
-def supervised(exp: Experiment, steps: int) -> dict:
+def supervised(exp: StableExperiment, steps: int) -> dict:
     """Cross-entropy on the sign: can the equivariant encoder represent it at all?"""
     replay, n = exp.replay, exp.replay.size
     flip = torch.arange(n) % 2 == 1
@@ -151,17 +151,12 @@ def main(argv=None) -> int:
     if args.supervised:
         overrides = {"encoder.num_clusters": 2, **overrides}
     cfg = apply_overrides(load_preset("toy1d"), overrides)
-    exp = Experiment(cfg.validate())
+    exp = StableExperiment(cfg.validate())
     tr = cfg.train
     for _ in range(args.episodes // tr.tasks_per_epoch):
         pick = exp.rng.choice(len(exp.train_tasks), tr.tasks_per_epoch)
-        ro = rollout(
-            exp.agent,
-            exp.collector_env,
-            [exp.train_tasks[i] for i in pick],
-            deterministic=False,
-            stochastic_first_action=False,
-        )
+        env = exp.collector_env
+        ro = rollout(exp.agent, exp.agent.belief(env), env, [exp.train_tasks[i] for i in pick], deterministic=False)
         exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.as_tensor(pick), ro.enc, ro.noise)
     if args.scripted:
         scripted_episodes(exp)
@@ -173,7 +168,7 @@ def main(argv=None) -> int:
     curve = []
     t0 = time.perf_counter()
     for step in range(1, args.steps + 1):
-        stats = exp.agent.elbo_step(exp.replay)
+        stats = exp.elbo.step(exp.replay)
         if step % 200 == 0 or step == args.steps:
             acc, conf = implied_sign_accuracy(exp, goals)
             curve.append(

@@ -19,13 +19,13 @@ import time
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.stable import Experiment
+from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.eval.channels import channel_probabilities
 
 
 @torch.no_grad()
-def channel_report(exp: Experiment, every: int = 10) -> str:
+def channel_report(exp: StableExperiment, every: int = 10) -> str:
     """q(c) per family at every ``every``-th step of each stored episode (second half, as the suite)."""
     replay, agent = exp.replay, exp.agent
     C = agent.spaces.num_channels
@@ -51,12 +51,12 @@ def main(argv=None) -> int:
     # the warm-up epochs only collect; every ELBO step below runs on their fixed buffer
     fixed = {"train.threads": 1, "train.recon_steps": 0, "train.policy_steps": 0}
     cfg = apply_overrides(cfg, {**fixed, **parse_overrides(args.overrides)}).validate()
-    exp = Experiment(cfg)
+    exp = StableExperiment(cfg)
     for _ in range(cfg.train.initial_epochs):
         exp.run_epoch()
     t0 = time.perf_counter()
     for step in range(1, args.steps + 1):
-        stats = exp.agent.elbo_step(exp.replay)
+        stats = exp.elbo.step(exp.replay)
         if step % args.every == 0:
             terms = "  ".join(f"{k.removeprefix('elbo/')} {v:7.3f}" for k, v in stats.items())
             print(f"{cfg.env.group:>8}  step {step:5d}  {terms}  ({time.perf_counter() - t0:.0f} s)", flush=True)

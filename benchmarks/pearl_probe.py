@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.pearl import pearl_rollout
-from stable_metarl.algorithms.stable import load_experiment
+from stable_metarl.algorithms.runner import load_experiment
+from stable_metarl.collection import rollout
 from stable_metarl.eval.evaluator import rollout_results
 from stable_metarl.eval.metrics import iqm
 from stable_metarl.utils.io import atomic_write_text
@@ -41,7 +41,7 @@ def probe_run(run_dir: Path) -> dict:
         variants = {"own z": z, "next task's z": z.roll(1, dims=0), "z = 0": torch.zeros_like(z)}
         scores = {}
         for name, zv in variants.items():
-            r = rollout_results(exp.env, tasks, pearl_rollout(agent, env, tasks, deterministic=True, z=zv))
+            r = rollout_results(exp.env, tasks, rollout(agent, agent.belief(z=zv), env, tasks, deterministic=True))
             scores[name] = {"iqm": iqm(np.asarray(r["scores"])), "mean": r["score"]}
         targets = np.array([np.asarray(t.target, dtype=np.float64).ravel()[0] for t in tasks])
         corr = [float(np.corrcoef(z[:, d].numpy(), targets)[0, 1]) for d in range(n)]

@@ -17,10 +17,11 @@ import json
 import sys
 from pathlib import Path
 
-from stable_metarl.algorithms.stable import task_pools
+from stable_metarl.algorithms.experiment import task_pools
 from stable_metarl.config import config_from_dict
 from stable_metarl.envs.registry import make_env
-from stable_metarl.eval.suite import run_suite, stored_overrides, task_families
+from stable_metarl.suite.aggregate import stored_overrides
+from stable_metarl.suite.jobs import run_suite, task_families
 from stable_metarl.utils.io import atomic_write_text
 
 HERE = Path(__file__).resolve().parent

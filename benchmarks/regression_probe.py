@@ -26,17 +26,17 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.stable import Experiment
+from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.envs.nonstationary import TaskSchedule
-from stable_metarl.inference.spaces import build_spaces
 from stable_metarl.nn import EquivariantLinear
+from stable_metarl.spaces import build_spaces
 from stable_metarl.utils.io import atomic_write_text
 
 TARGET_SCALE = 0.1  # Toy goals reach 25: keeps the regression targets near the GRU's output scale
 
 
-def active_targets(exp: Experiment, rows: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+def active_targets(exp: StableExperiment, rows: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
     """The task parameter active at (row, time): (N, M, n)."""
     out = []
     for r, ts in zip(rows.tolist(), times.tolist(), strict=True):
@@ -46,7 +46,7 @@ def active_targets(exp: Experiment, rows: torch.Tensor, times: torch.Tensor) -> 
     return torch.tensor(np.array(out), dtype=torch.float32) * TARGET_SCALE
 
 
-def mirror_matrices(exp: Experiment) -> tuple[torch.Tensor, torch.Tensor]:
+def mirror_matrices(exp: StableExperiment) -> tuple[torch.Tensor, torch.Tensor]:
     """The declared group's matrices on transitions and on the task parameter, (|G|, d, d)."""
     enc = exp.cfg.encoder
     spaces = build_spaces(
@@ -65,7 +65,7 @@ def probe(preset: str, overrides: dict, name: str, steps: int, every: int, seed:
     cfg = apply_overrides(load_preset(preset), {**overrides, "env.group": group, "train.seed": seed})
     if cfg.train.initial_epochs < 2:  # the last warm-up epoch already trains the encoder
         raise ValueError(f"train.initial_epochs={cfg.train.initial_epochs}: the probe needs >= 2 warm-up epochs")
-    exp = Experiment(cfg)
+    exp = StableExperiment(cfg)
     for _ in range(cfg.train.initial_epochs - 1):  # warm-up collection only: nothing trained yet
         exp.run_epoch()
     mirror = mirror_matrices(exp) if name == "trivial-mirrored" else None

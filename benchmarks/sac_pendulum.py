@@ -22,8 +22,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from stable_metarl.inference.spaces import AgentSpaces
 from stable_metarl.sac import EnsembleCritic, Policy, SACBatch, SACTrainer
+from stable_metarl.spaces import AgentSpaces
 from stable_metarl.symmetry import Representation, cluster_permutation, trivial_group
 from stable_metarl.utils.io import atomic_write_text
 

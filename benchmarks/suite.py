@@ -26,18 +26,10 @@ import sys
 from pathlib import Path
 
 from stable_metarl.config import parse_overrides
-from stable_metarl.eval.coverage import PLANNED_SEEDS
-from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import (
-    ENVS,
-    METHODS,
-    PLANNED_METHODS,
-    adopt_run,
-    aggregate,
-    is_suite_results,
-    run_suite,
-    write_env_report,
-)
+from stable_metarl.suite.aggregate import aggregate, is_suite_results, write_env_report
+from stable_metarl.suite.coverage import PLANNED_SEEDS
+from stable_metarl.suite.jobs import ENVS, METHODS, PLANNED_METHODS, adopt_run, run_suite
+from stable_metarl.suite.results_markdown import results_markdown
 from stable_metarl.utils.io import atomic_write_text
 
 HERE = Path(__file__).parent

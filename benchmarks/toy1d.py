@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stable_metarl.algorithms.stable import train
+from stable_metarl.algorithms.runner import train
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.utils.io import atomic_write_json
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.stable import load_experiment
+from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm, stratified_bootstrap_ci
 from stable_metarl.utils.io import atomic_write_text
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.stable import load_experiment
+from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.utils.io import atomic_write_text
 
 STEPS = [0, 1, 2, 3, 4, 6, 8, 12, 20, 40, 80, 199]

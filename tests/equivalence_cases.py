@@ -69,7 +69,7 @@ def without_timings(record: dict) -> dict:
 
 
 def run_case(name: str, run_dir: Path) -> list[dict]:
-    from stable_metarl.algorithms.stable import train
+    from stable_metarl.algorithms.runner import train
 
     train(case_config(name), run_dir, progress=False)
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line]

@@ -5,6 +5,8 @@ import pytest
 import torch
 
 from stable_metarl.algorithms.agent import StableAgent
+from stable_metarl.algorithms.elbo_trainer import ElboTrainer
+from stable_metarl.algorithms.stable import sac_batch
 from stable_metarl.config import ExperimentConfig, apply_overrides
 from stable_metarl.envs import Toy1D, Toy2D
 from stable_metarl.inference import (
@@ -13,13 +15,13 @@ from stable_metarl.inference import (
     SymmetricPrior,
     TaskRepresentation,
     TransitionDecoder,
-    build_spaces,
     categorical_kl_to_uniform,
     elbo_loss,
     gaussian_kl,
 )
 from stable_metarl.nn import act, equivariance_error
 from stable_metarl.sac import EnsembleCritic, Policy
+from stable_metarl.spaces import build_spaces
 from stable_metarl.symmetry import direct_sum
 
 CASES = {
@@ -377,7 +379,7 @@ def test_segment_decoding_stays_inside_the_task_that_was_active():
     rb.segment[:3] = segment
     torch.manual_seed(1)
     rows, times = torch.tensor([0, 0, 0, 1, 2] * 40), torch.tensor([3, 15, 29, 7, 27] * 40)
-    tg = agent.decode_targets(rb, rows, times)
+    tg = ElboTrainer(agent, agent.cfg.encoder).decode_targets(rb, rows, times)
     # recover each decoded step from its observation (the replay's observations are distinct)
     obs = rb.obs[rows][:, :, 0]  # (N, H)
     steps = (tg.s[:, :, 0, None] == obs[:, None, :]).float().argmax(-1)  # (N, T)
@@ -403,13 +405,14 @@ def test_gradients_reach_encoder_only_from_elbo():
     inference = list(agent.encoder.parameters()) + list(agent.decoder.parameters())
     before = [p.detach().clone() for p in inference]
     policy_before = [p.detach().clone() for p in agent.sac.policy.parameters()]
-    agent.sac.update(agent.sac_batch(rb))  # SAC step on buffer encodings
-    agent.cfg.train.relabel = "batch"  # encodings computed by the encoder on the fly: still no gradient to it
-    agent.sac.update(agent.sac_batch(rb))
+    B = agent.cfg.sac.batch_size
+    agent.sac.update(sac_batch(agent, rb, B, encode_on_the_fly=False))  # SAC step on buffer encodings
+    # encodings computed by the encoder on the fly: still no gradient to it
+    agent.sac.update(sac_batch(agent, rb, B, encode_on_the_fly=True))
     assert any(not torch.equal(a, b) for a, b in zip(policy_before, agent.sac.policy.parameters(), strict=True))
     assert all(torch.equal(a, b) for a, b in zip(before, inference, strict=True))
     assert all(p.grad is None for p in inference)
-    agent.elbo_step(rb)
+    ElboTrainer(agent, agent.cfg.encoder).step(rb)
     assert any(not torch.equal(a, b) for a, b in zip(before, agent.encoder.parameters(), strict=False))
     assert all(p.grad is not None for p in agent.encoder.parameters() if p.requires_grad)
     assert all(p.grad is not None for p in agent.decoder.parameters())

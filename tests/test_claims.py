@@ -6,8 +6,8 @@ import socket
 import subprocess
 import sys
 
-from stable_metarl.eval.claims import _boot_id, _start_time, claim_job, held_by_other, release_job
-from stable_metarl.eval.suite import run_suite
+from stable_metarl.suite.claims import _boot_id, _start_time, claim_job, held_by_other, release_job
+from stable_metarl.suite.jobs import run_suite
 
 
 def write_claim(path, host, pid, **extra):

@@ -9,6 +9,7 @@ them untouched.
 import json
 
 import pytest
+
 from equivalence_cases import CASES, PIN_DIR, run_case
 
 

@@ -43,6 +43,27 @@ def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
     return graph
 
 
+def module_graph(root: Path = ROOT) -> dict[str, set[str]]:
+    """Module -> the modules of stable_metarl it imports (``from pkg import mod`` counts as mod)."""
+    modules = {}
+    for path in root.rglob("*.py"):
+        parts = path.relative_to(root).with_suffix("").parts
+        name = ".".join(("stable_metarl", *parts[:-1], *([] if parts[-1] == "__init__" else parts[-1:])))
+        modules[name] = path
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                for alias in node.names:
+                    sub = f"{node.module}.{alias.name}"
+                    target = sub if sub in modules else node.module
+                    if target in modules and target != name:
+                        graph.setdefault(name, set()).add(target)
+            elif isinstance(node, ast.Import):
+                graph.setdefault(name, set()).update(a.name for a in node.names if a.name in modules)
+    return graph
+
+
 def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
     """One cycle as a path [a, b, ..., a], or None."""
     state: dict[str, int] = {}  # 1: on the stack, 2: done
@@ -69,6 +90,13 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 def test_package_import_graph_has_no_cycle():
     graph = import_graph()
     assert "nn" in graph["sac"] and "symmetry" in graph["nn"]  # the walk sees the imports at all
+    assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
+
+
+def test_module_import_graph_has_no_cycle():
+    """Inside a package too: no two modules need each other (a lazy import hides such a loop)."""
+    graph = module_graph()
+    assert "stable_metarl.envs.toy_dynamics" in graph["stable_metarl.envs.batched"]
     assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
 
 

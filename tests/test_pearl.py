@@ -7,36 +7,21 @@ import pytest
 import torch
 
 from stable_metarl.algorithms.pearl import PearlEncoder, PearlExperiment, kl_to_standard_normal
-from stable_metarl.algorithms.stable import load_experiment, train
-from stable_metarl.config import ExperimentConfig, apply_overrides
+from stable_metarl.algorithms.runner import load_experiment, train
+from stable_metarl.replay.transition import TransitionLayout
 from stable_metarl.sac.losses import SACBatch, critic_loss, critic_target
+from tiny_config import tiny_config
 
-TINY = {
-    "train.algorithm": "pearl",
-    "env.group": "trivial",
-    "pearl.hidden": 16,
-    "pearl.meta_batch": 4,
-    "pearl.context_size": 8,
-    "sac.hidden": 16,
-    "sac.batch_size": 32,
-    "train.epochs": 3,
-    "train.tasks_per_epoch": 4,
-    "train.policy_steps": 5,
-    "train.eval_interval": 1,
-    "train.initial_epochs": 1,
-    "env.num_train_tasks": 6,
-    "env.num_test_tasks": 3,
-    "env.num_ood_tasks": 3,
-}
+PEARL = {"train.algorithm": "pearl", "env.group": "trivial", "train.epochs": 3, "env.num_train_tasks": 6}
 
 
 def tiny(**extra):
-    return apply_overrides(ExperimentConfig(), {**TINY, **extra})
+    return tiny_config(**{**PEARL, **extra})
 
 
 def test_posterior_is_the_product_of_factors_and_prior():
     torch.manual_seed(0)
-    enc = PearlEncoder(1, 1, 3, 8, 2, state_scale=0.1, reward_scale=0.1).double()
+    enc = PearlEncoder(TransitionLayout(1, 1), 3, 8, 2, state_scale=0.1, reward_scale=0.1).double()
     ctx = torch.randn(2, 5, 4, dtype=torch.float64)
     mean, var = enc.posterior(ctx)
     m_i, v_i = enc.factors(ctx)
@@ -64,7 +49,7 @@ def test_encoder_learns_from_the_critic_only_never_from_the_policy():
     exp.run_epoch()
     sac = exp.agent.sac
     B, n = 16, exp.cfg.pearl.latent_dim
-    obs, act, rew, nxt = exp._task_transitions(torch.tensor([0]), B)
+    obs, act, rew, nxt = exp.replay.sample_task_steps(torch.tensor([0]), B)
     z = torch.randn(B, n, requires_grad=True)
     batch = SACBatch(obs[0], act[0], rew[0], nxt[0], torch.zeros(B), z, z)
     reference = copy.deepcopy(sac)

@@ -6,7 +6,6 @@ import math
 import torch
 
 from stable_metarl.envs import Toy1D
-from stable_metarl.inference import build_spaces
 from stable_metarl.sac import (
     EnsembleCritic,
     Policy,
@@ -18,6 +17,7 @@ from stable_metarl.sac import (
     policy_loss,
     polyak_update,
 )
+from stable_metarl.spaces import build_spaces
 from stable_metarl.symmetry import direct_sum
 
 

@@ -9,8 +9,8 @@ import torch
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.goal_inference import decoded_goals, goal_inference
 from stable_metarl.eval.metrics import median_time_to_threshold, time_to_threshold
-from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import result_time_to_threshold, threshold_aggregate
+from stable_metarl.suite.aggregate import result_time_to_threshold, threshold_aggregate
+from stable_metarl.suite.results_markdown import results_markdown
 
 
 def test_time_to_threshold_is_the_first_evaluation_at_or_above_it():

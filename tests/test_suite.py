@@ -9,49 +9,43 @@ import numpy as np
 import pytest
 import torch
 
-from stable_metarl.algorithms.stable import Experiment, train
+import tiny_config
+from stable_metarl.algorithms.runner import train
+from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.config import PearlConfig
 from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.envs.task import Task
 from stable_metarl.eval.channels import channel_probabilities
-from stable_metarl.eval.coverage import PLANNED_SEEDS, coverage
 from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci_ragged
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
-from stable_metarl.eval.results_markdown import results_markdown
-from stable_metarl.eval.suite import (
-    METHODS,
-    PLANNED_METHODS,
-    adopt_run,
+from stable_metarl.nn.equivariance import equivariance_error
+from stable_metarl.suite.aggregate import (
     aggregate,
-    config_differences,
     declared_group_order,
     family_aggregate,
     is_suite_results,
-    job_config,
     ood_comparison,
-    run_suite,
     split_aggregate,
-    task_families,
     write_env_report,
 )
-from stable_metarl.nn.equivariance import equivariance_error
+from stable_metarl.suite.coverage import PLANNED_SEEDS, coverage
+from stable_metarl.suite.jobs import (
+    METHODS,
+    PLANNED_METHODS,
+    adopt_run,
+    config_differences,
+    job_config,
+    run_suite,
+    task_families,
+)
+from stable_metarl.suite.results_markdown import results_markdown
 from stable_metarl.symmetry import direct_sum
 
 TINY = {
-    "encoder.hidden": 8,
-    "encoder.decoder_hidden": 8,
-    "encoder.batch_size": 32,
-    "sac.hidden": 16,
-    "sac.batch_size": 32,
-    "pearl.hidden": 16,
-    "pearl.meta_batch": 4,
-    "pearl.context_size": 8,
+    **tiny_config.TINY,
     "train.epochs": 2,
-    "train.tasks_per_epoch": 4,
     "train.recon_steps": 2,
     "train.policy_steps": 3,
-    "train.eval_interval": 1,
-    "train.initial_epochs": 1,
     "env.num_train_tasks": 6,
     "env.num_test_tasks": 4,
     "env.num_ood_tasks": 4,
@@ -398,11 +392,11 @@ def test_every_method_builds_on_toy1d(method):
     cfg = job_config("toy1d", method, 0, TINY)
     assert cfg.train.seed == 0
     if cfg.train.algorithm == "stable":
-        Experiment(cfg)
+        StableExperiment(cfg)
 
 
 def test_plain_policy_ablation_keeps_the_encoder_equivariant_and_the_policy_plain():
-    agent = Experiment(job_config("toy1d", "abl_plain_policy", 0, TINY)).agent.double()
+    agent = StableExperiment(job_config("toy1d", "abl_plain_policy", 0, TINY)).agent.double()
     sp = agent.spaces
     seq = torch.randn(3, 5, sp.transition.dim, dtype=torch.float64)
     means = lambda s: agent.encoder(s).means.flatten(1)  # noqa: E731

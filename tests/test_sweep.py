@@ -20,23 +20,12 @@ import yaml
 from stable_metarl.cli import main
 from stable_metarl.config import ConfigError, apply_overrides, load_preset
 from stable_metarl.sweep.space import load_space
+from tiny_config import tiny_overrides
 
 optuna = pytest.importorskip("optuna")
 
 #: a per-trial budget of a few seconds
-TINY = [
-    "train.epochs=3",
-    "train.initial_epochs=1",
-    "train.policy_steps=8",
-    "train.recon_steps=2",
-    "train.tasks_per_epoch=4",
-    "train.eval_interval=1",
-    "env.num_test_tasks=4",
-    "env.num_ood_tasks=4",
-    "encoder.hidden=8",
-    "encoder.decoder_hidden=8",
-    "train.threads=1",
-]
+TINY = tiny_overrides(**{"train.epochs": 3, "train.policy_steps": 8, "train.recon_steps": 2})
 SPACE = {
     "sac.hidden": {"type": "categorical", "choices": [16, 32]},
     "encoder.lr": {"type": "logfloat", "low": "1e-4", "high": 1.0e-3},
@@ -198,7 +187,7 @@ def test_diverging_trial_is_failed_not_fatal(tmp_path, monkeypatch):
     from stable_metarl.sweep.study import SweepSpec, run_sweep
 
     calls = {"n": 0}
-    real = stable.Experiment.run_epoch
+    real = stable.StableExperiment.run_epoch
 
     def flaky(self):
         calls["n"] += 1
@@ -208,7 +197,7 @@ def test_diverging_trial_is_failed_not_fatal(tmp_path, monkeypatch):
             raise NonFiniteLossError("sac/critic_loss", float("nan"))
         return real(self)
 
-    monkeypatch.setattr(stable.Experiment, "run_epoch", flaky)
+    monkeypatch.setattr(stable.StableExperiment, "run_epoch", flaky)
     from stable_metarl.config import apply_overrides, parse_overrides
 
     base = apply_overrides(load_preset("toy1d"), parse_overrides(TINY)).validate()

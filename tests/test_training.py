@@ -7,30 +7,15 @@ import pytest
 import torch
 import yaml
 
-from stable_metarl.algorithms.stable import Experiment, TrainingDiverged, load_experiment, train
+from stable_metarl.algorithms.runner import TrainingDiverged, load_experiment, train
+from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.cli import main
 from stable_metarl.config import PRESET_DIR, ConfigError, ExperimentConfig, apply_overrides, load_preset
-
-TINY = {
-    "encoder.hidden": 8,
-    "encoder.decoder_hidden": 8,
-    "encoder.batch_size": 32,
-    "sac.hidden": 16,
-    "sac.batch_size": 32,
-    "train.epochs": 4,
-    "train.tasks_per_epoch": 4,
-    "train.recon_steps": 3,
-    "train.policy_steps": 5,
-    "train.eval_interval": 1,
-    "train.initial_epochs": 1,
-    "env.num_train_tasks": 8,
-    "env.num_test_tasks": 3,
-    "env.num_ood_tasks": 3,
-}
+from tiny_config import TINY, tiny_config
 
 
 def tiny_cfg(**extra):
-    return apply_overrides(ExperimentConfig(), {**TINY, **extra})
+    return tiny_config(**extra)
 
 
 def read_metrics(run_dir):
@@ -86,7 +71,7 @@ def test_bad_config_gives_one_line_error(capsys):
     with pytest.raises(ConfigError, match=r"train.grid_smoothing=-1.0: expected a value >= 0"):
         apply_overrides(ExperimentConfig(), {"train.grid_smoothing": -1.0}).validate()
     with pytest.raises(ConfigError, match="symmetry_breaking"):
-        Experiment(tiny_cfg(**{"train.policy_input": "belief"}))
+        StableExperiment(tiny_cfg(**{"train.policy_input": "belief"}))
     assert main(["train", "--preset", "toy1d", "sac.gamma=2"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "sac.gamma=2" in err
@@ -98,7 +83,7 @@ def test_agent_leaves_origin_in_train_and_ood_tasks(group):
     sampling the latent breaks the symmetry, so the agent moves in train and OOD tasks alike."""
     from stable_metarl.eval.evaluator import evaluate
 
-    exp = Experiment(tiny_cfg(**{"env.group": group}))
+    exp = StableExperiment(tiny_cfg(**{"env.group": group}))
     splits = {"train": exp.train_tasks[:4], **exp.eval_tasks}
     _, rollouts = evaluate(exp.agent, exp.env, splits, stochastic_first_action=False)
     for split in ("train", "test", "ood"):
@@ -106,10 +91,10 @@ def test_agent_leaves_origin_in_train_and_ood_tasks(group):
         assert torch.all(x > 1e-3), (split, x)
     # the fixed point itself: the deterministic policy with a mirror-symmetric *belief* stays at 0
     if group == "declared":
-        exp2 = Experiment(tiny_cfg(**{"train.policy_input": "belief", "train.symmetry_breaking": "none"}))
+        exp2 = StableExperiment(tiny_cfg(**{"train.policy_input": "belief", "train.symmetry_breaking": "none"}))
         _, ro = exp2.evaluate()
         assert torch.allclose(ro["test"].next_obs, torch.zeros_like(ro["test"].next_obs), atol=1e-6)
-        exp3 = Experiment(
+        exp3 = StableExperiment(
             tiny_cfg(**{"train.policy_input": "belief", "train.symmetry_breaking": "stochastic_first_action"})
         )
         _, ro = exp3.evaluate()
@@ -119,7 +104,7 @@ def test_agent_leaves_origin_in_train_and_ood_tasks(group):
 def test_checkpoint_round_trip_acts_identically(tmp_path):
     run = tmp_path / "rt"
     train(tiny_cfg(**{"train.epochs": 2}), run, progress=False)
-    from stable_metarl.algorithms.stable import load_experiment
+    from stable_metarl.algorithms.runner import load_experiment
 
     a, b = load_experiment(run), load_experiment(run)
     torch.manual_seed(0)
@@ -135,13 +120,13 @@ def test_relabeled_encodings_match_those_seen_while_acting(context):
     """Relabeling must reproduce, step for step, the encoding the collector computed online
     (same encoder, same per-episode noise, same reward changes): no shift across time or
     episode boundaries."""
-    from stable_metarl.algorithms.collector import rollout
+    from stable_metarl.collection import rollout
 
-    exp = Experiment(tiny_cfg(**{"encoder.context": context, "encoder.reward_change_scale": 5.0}))
+    exp = StableExperiment(tiny_cfg(**{"encoder.context": context, "encoder.reward_change_scale": 5.0}))
     tasks = exp.train_tasks[:4]
-    ro = rollout(exp.agent, exp.collector_env, tasks, deterministic=False, stochastic_first_action=False)
+    ro = rollout(exp.agent, exp.agent.belief(exp.collector_env), exp.collector_env, tasks, deterministic=False)
     exp.replay.add(ro.obs, ro.act, ro.rew, ro.next_obs, torch.arange(4), torch.zeros_like(ro.enc), ro.noise)
-    exp.agent.relabel_buffer(exp.replay)
+    exp.relabel()
     assert torch.allclose(exp.replay.enc[:4], ro.enc, atol=1e-5)
 
 
@@ -162,16 +147,16 @@ def test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer(tmp_path, c
 
 
 def test_relabel_none_gives_sac_the_encodings_computed_while_collecting():
-    exp = Experiment(tiny_cfg(**{"train.relabel": "none", "train.recon_steps": 10}))
+    exp = StableExperiment(tiny_cfg(**{"train.relabel": "none", "train.recon_steps": 10}))
     for _ in range(3):
         exp.run_epoch()
     stored = exp.replay.enc[: exp.replay.size].clone()
     torch.manual_seed(1)
     rows, times = exp.replay.sample_index(exp.cfg.sac.batch_size)
     torch.manual_seed(1)
-    batch = exp.agent.sac_batch(exp.replay)
+    batch = exp.sac_batch()
     assert torch.equal(batch.enc, stored[rows, times]) and torch.equal(batch.next_enc, stored[rows, times + 1])
-    exp.agent.relabel_buffer(exp.replay)  # what "buffer" would have given SAC instead
+    exp.relabel()  # what "buffer" would have given SAC instead
     # every epoch's episodes were encoded before that epoch's ELBO steps moved the encoder
     for epoch in range(3):
         old, new = stored[4 * epoch : 4 * epoch + 4], exp.replay.enc[4 * epoch : 4 * epoch + 4]
@@ -179,7 +164,9 @@ def test_relabel_none_gives_sac_the_encodings_computed_while_collecting():
 
 
 def test_persistent_warmup_holds_one_action_per_episode():
-    exp = Experiment(tiny_cfg(**{"train.warmup_actions": "persistent", "train.initial_epochs": 2, "train.epochs": 3}))
+    exp = StableExperiment(
+        tiny_cfg(**{"train.warmup_actions": "persistent", "train.initial_epochs": 2, "train.epochs": 3})
+    )
     for epoch in range(3):
         exp.run_epoch()
         act = exp.replay.act[epoch * 4 : (epoch + 1) * 4]  # this epoch's 4 episodes
@@ -191,7 +178,7 @@ def test_persistent_warmup_holds_one_action_per_episode():
 
 
 def test_encoder_freezes_after_encoder_epochs_and_its_encodings_stay_valid():
-    exp = Experiment(tiny_cfg(**{"train.encoder_epochs": 2, "train.epochs": 4}))
+    exp = StableExperiment(tiny_cfg(**{"train.encoder_epochs": 2, "train.epochs": 4}))
     exp.run_epoch()
     exp.run_epoch()
     frozen = [p.detach().clone() for p in exp.agent.encoder.parameters()]
@@ -200,16 +187,16 @@ def test_encoder_freezes_after_encoder_epochs_and_its_encodings_stay_valid():
     assert all(torch.equal(a, b) for a, b in zip(frozen, exp.agent.encoder.parameters(), strict=True))
     # the stored encodings of every episode, old and new, are what the frozen encoder computes
     stored = exp.replay.enc[: exp.replay.size].clone()
-    exp.agent.relabel_buffer(exp.replay)
+    exp.relabel()
     assert torch.allclose(stored, exp.replay.enc[: exp.replay.size], atol=1e-5)
     assert exp.sac_updates == 4 * 5  # SAC keeps training
 
 
 def test_initial_recon_steps_pretrain_the_encoder_once_before_the_first_update():
-    exp = Experiment(tiny_cfg(**{"train.initial_recon_steps": 7, "train.epochs": 4, "train.initial_epochs": 2}))
+    exp = StableExperiment(tiny_cfg(**{"train.initial_recon_steps": 7, "train.epochs": 4, "train.initial_epochs": 2}))
     calls = []
-    real = exp.agent.elbo_step
-    exp.agent.elbo_step = lambda replay: calls.append(exp.epoch) or real(replay)
+    real = exp.elbo.step
+    exp.elbo.step = lambda replay: calls.append(exp.epoch) or real(replay)
     for _ in range(4):
         exp.run_epoch()
     per_epoch = [calls.count(e) for e in range(4)]
@@ -217,7 +204,7 @@ def test_initial_recon_steps_pretrain_the_encoder_once_before_the_first_update()
     R = exp.cfg.train.recon_steps
     assert per_epoch == [0] * first + [R + 7] + [R] * (3 - first)
     with pytest.raises(ConfigError, match="train.initial_recon_steps"):
-        Experiment(tiny_cfg(**{"train.initial_recon_steps": -1}))
+        StableExperiment(tiny_cfg(**{"train.initial_recon_steps": -1}))
 
 
 def test_run_saved_before_a_default_changed_still_loads(tmp_path):
@@ -232,23 +219,23 @@ def test_run_saved_before_a_default_changed_still_loads(tmp_path):
 
 
 def test_spread_starts_apply_to_training_episodes_only():
-    exp = Experiment(tiny_cfg(**{"train.start_range": 3.0, "train.epochs": 2}))
+    exp = StableExperiment(tiny_cfg(**{"train.start_range": 3.0, "train.epochs": 2}))
     exp.run_epoch()
     x0 = exp.replay.obs[:4, 0, 0]
     assert x0.abs().max() <= 3.0 and x0.std() > 0.3  # spread over [-3, 3], not all at 0
     _, rollouts = exp.evaluate()
     assert torch.equal(rollouts["test"].obs[:, 0], torch.zeros_like(rollouts["test"].obs[:, 0]))
     with pytest.raises(ConfigError, match="train.start_range"):
-        Experiment(tiny_cfg(**{"train.start_range": -1.0}))
+        StableExperiment(tiny_cfg(**{"train.start_range": -1.0}))
 
 
 def test_replay_keeps_which_task_of_a_schedule_was_active():
-    exp = Experiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "segment"}))
+    exp = StableExperiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "segment"}))
     exp.run_epoch()  # collection, then ELBO steps that decode within segments
     steps = torch.arange(exp.replay.horizon)
-    assert torch.equal(exp.replay.segment[: exp.replay.size], (steps // 200).expand(exp.replay.size, -1))
+    assert torch.equal(exp.replay.segment[: exp.replay.size], (steps // exp.env.period).expand(exp.replay.size, -1))
     with pytest.raises(ConfigError, match="use 'segment', 'window' or 'last'"):
-        Experiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "trajectory"}))
+        StableExperiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "trajectory"}))
 
 
 @pytest.mark.parametrize(
@@ -289,29 +276,29 @@ def test_one_epoch_on_mujoco(env_name, latent):
             "encoder.num_clusters": 4,
         }
     )
-    exp = Experiment(cfg)
+    exp = StableExperiment(cfg)
     record = exp.run_epoch()
-    assert np.isfinite(record["eval/test_return"]) and exp.env_steps == 2 * 200
+    assert np.isfinite(record["eval/test_return"]) and exp.env_steps == 2 * exp.replay.horizon
     assert exp.agent.spaces.group.order == (4 if env_name == "ant-goal" else 1)
 
 
 def test_oracle_encodings_are_the_true_task_and_survive_relabeling():
-    exp = Experiment(tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none"}))
+    exp = StableExperiment(tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none"}))
     exp.run_epoch()
     n = exp.replay.size
     goals = torch.tensor([exp.train_tasks[i].target[0] for i in exp.replay.task_id[:n]], dtype=torch.float32)
     expected = torch.stack([torch.ones(n), 0.2 * goals], -1)[:, None].expand(n, exp.replay.horizon + 1, 2)
     assert torch.allclose(exp.replay.enc[:n], expected)
-    exp.agent.relabel_buffer(exp.replay)
+    exp.relabel()
     assert torch.allclose(exp.replay.enc[:n], expected)
 
 
 def test_oracle_trains_no_encoder_but_its_policy():
     """The oracle acts on the true task, so ELBO steps would only cost time (42 % of a run)."""
-    exp = Experiment(tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none"}))
+    exp = StableExperiment(tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none"}))
     calls = []
-    real = exp.agent.elbo_step
-    exp.agent.elbo_step = lambda replay: calls.append(exp.epoch) or real(replay)
+    real = exp.elbo.step
+    exp.elbo.step = lambda replay: calls.append(exp.epoch) or real(replay)
     before = [p.detach().clone() for p in exp.agent.encoder.parameters()]
     policy_before = [p.detach().clone() for p in exp.agent.policy.parameters()]
     for _ in range(3):

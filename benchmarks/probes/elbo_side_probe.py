@@ -20,14 +20,14 @@ from types import SimpleNamespace
 
 import torch
 
-from stable_metarl.algorithms.stable import Experiment
+from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.eval.goal_inference import goal_inference
 from stable_metarl.utils.io import atomic_write_text
 
 
 @torch.no_grad()
-def side_probe(exp: Experiment, rows: torch.Tensor, steps=(2, 5, 20, 200)) -> dict[str, float]:
+def side_probe(exp: StableExperiment, rows: torch.Tensor, steps=(2, 5, 20, 200)) -> dict[str, float]:
     agent, replay = exp.agent, exp.replay
     times = torch.tensor(steps)[None].expand(rows.shape[0], -1)
     agent.encoder.eval()
@@ -51,13 +51,13 @@ def main(argv=None) -> int:
     args = parser.parse_intermixed_args(argv)
     fixed = {"train.threads": 1, "train.recon_steps": 0, "train.policy_steps": 0}
     cfg = apply_overrides(load_preset(args.preset), {**fixed, **parse_overrides(args.overrides)}).validate()
-    exp = Experiment(cfg)
+    exp = StableExperiment(cfg)
     for _ in range(cfg.train.initial_epochs):
         exp.run_epoch()
     rows = torch.arange(exp.replay.size)
     curve, t0 = [], time.perf_counter()
     for step in range(1, args.steps + 1):
-        exp.agent.elbo_step(exp.replay)
+        exp.elbo.step(exp.replay)
         if step % args.every == 0:
             probe = side_probe(exp, rows)
             curve.append({"step": step, **probe})

@@ -25,7 +25,7 @@ DEMO_AGENTS = {"stable": "declared", "trivial": "trivial"}
 
 
 def _train(args) -> int:
-    from stable_metarl.algorithms.stable import TrainingDiverged, train
+    from stable_metarl.algorithms.runner import TrainingDiverged, train
 
     cfg = None
     if not args.resume:
@@ -42,7 +42,7 @@ def _train(args) -> int:
 
 
 def _eval(args) -> int:
-    from stable_metarl.algorithms.stable import load_experiment
+    from stable_metarl.algorithms.runner import load_experiment
 
     exp = load_experiment(args.run_dir)
     results, _ = exp.evaluate()

@@ -28,6 +28,13 @@ class EnvConfig:
     num_train_tasks: int = 80  #: size of the fixed pool of training tasks
     num_test_tasks: int = 20  #: in-distribution evaluation tasks
     num_ood_tasks: int = 20  #: out-of-distribution (mirrored) evaluation tasks
+    #: steps per episode (0: the env's own, 200 for the toy and MuJoCo tasks, 600 for the
+    #: non-stationary Toy1D, which keeps three goals per episode at any horizon)
+    horizon: int = 0
+
+    def make_kwargs(self) -> dict:
+        """What ``make_env`` gets besides the name."""
+        return {"horizon": self.horizon} if self.horizon else {}
 
 
 @dataclass
@@ -44,10 +51,10 @@ class EncoderConfig:
     state_input_scale: float = 0.1  #: states are multiplied by this before the GRU
     reward_input_scale: float = 0.1  #: rewards are multiplied by this before the GRU
     #: the reward change r_t - r_{t-1} (an input of the GRU) is multiplied by this; 0 removes it
-    reward_change_scale: float = 0.0
+    reward_change_scale: float = 5.0
     #: the step's displacement times its reward change, (s' - s)(r - r_prev), an extra GRU input
     #: multiplied by this (0: none): a reward-gradient estimate that shows the goal's side
-    reward_gradient_scale: float = 0.0
+    reward_gradient_scale: float = 25.0
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
     latent_dim: int = 1  #: n, dimension of z
@@ -65,17 +72,17 @@ class EncoderConfig:
     #: "segment" (the same, within the stretch of the episode where step t's task was active: the
     #: non-stationary form of "trajectory"; training uses when the schedule switched, never which
     #: task it switched to, and the agent never sees it)
-    decode: str = "episode"
+    decode: str = "trajectory"
     #: how the mixture is fitted: "elbo" (sum_k q(k) loss_k), "marginal" (-log sum_k q(k)
     #: exp(-loss_k) over the decoded transitions), "both" (their sum) or "em" (responsibility-
     #: weighted losses, logits trained toward the responsibilities: a confident wrong cluster is
     #: still corrected; what made Toy1D's equivariant encoder learn the goal's side)
-    objective: str = "elbo"
+    objective: str = "em"
     #: the reward decoder predicts sign(r) log(1 + |r|) (DreamerV3's symlog). On Toy1D-multi the
     #: goal family's rewards (up to ~25) otherwise dominate the reconstruction, and the mixture
     #: spends its task channels splitting goals by distance instead of separating the families
     symlog_rewards: bool = False
-    lr: float = 1e-3  #: encoder/decoder learning rate (one of the report's key parameters)
+    lr: float = 3e-3  #: encoder/decoder learning rate (one of the report's key parameters)
     batch_size: int = 256  #: windows per ELBO step
     alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)
     beta_kl: float = 1e-3  #: weight of KL(q(c,k|tau) || Uniform) (CEMRL: 1e-3)
@@ -91,7 +98,7 @@ class SACConfig:
     layers: int = 2  #: hidden layers of policy and critics
     lr: float = 3e-4  #: learning rate of policy, critics and temperature
     batch_size: int = 256  #: transitions per update
-    gamma: float = 0.99  #: discount
+    gamma: float = 0.9  #: discount (dense toy rewards make the greedy step optimal; MuJoCo presets use 0.99)
     tau: float = 0.005  #: Polyak factor of the target critics
     reward_scale: float = 0.1  #: rewards are multiplied by this inside the critic target
     #: the critic learns returns of sign(r) log(1 + |r|). Monotone per step: where one policy
@@ -132,13 +139,13 @@ class PearlConfig:
 @dataclass
 class TrainConfig:
     algorithm: str = "stable"  #: "stable" (STABLE, or TIGR-style with env.group=trivial) or "pearl"
-    epochs: int = 60  #: training epochs
+    epochs: int = 24  #: training epochs
     tasks_per_epoch: int = 20  #: tasks collected per epoch, one episode each, stepped together
-    initial_epochs: int = 2  #: epochs collected before the first update
+    initial_epochs: int = 3  #: epochs collected before the first update
     #: actions of those epochs: "policy" (the untrained agent) or "persistent" (one uniformly random
     #: action held for each whole episode: data that travel far, from which the encoder can learn
     #: which side the task is on before the policy knows how to move)
-    warmup_actions: str = "policy"
+    warmup_actions: str = "persistent"
     #: training episodes of toy envs start at x0 ~ U[-r, r]^d (evaluation always starts at 0):
     #: the policy then also learns states on the far side of the origin from the goal, where a
     #: wrong first guess leaves it (the reference's non-equivariant toy config starts in [-1, 1])
@@ -146,7 +153,7 @@ class TrainConfig:
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
     #: extra ELBO steps on the warm-up data before the first SAC update (encoder pretraining):
     #: SAC then starts on a latent code that already means something and moves less afterwards
-    initial_recon_steps: int = 0
+    initial_recon_steps: int = 600
     #: epochs with ELBO training; later the encoder is frozen (0: never). Every ELBO epoch moves
     #: the latent code the policy and critics read (relabeling), so SAC chases a moving input;
     #: freezing stops that and saves the ELBO time (10 continued Toy1D epochs: no clear effect)
@@ -220,6 +227,13 @@ class ExperimentConfig:
         for key, (value, allowed) in choices.items():
             if value not in allowed:
                 raise ConfigError(f"{key}={value!r}: expected one of {list(allowed)}")
+        tr = self.train
+        if tr.policy_input in ("belief", "grid") and tr.symmetry_breaking == "latent_sample":
+            raise ConfigError(
+                f"train.symmetry_breaking='latent_sample' needs train.policy_input='sample' (got "
+                f"{tr.policy_input!r}): a {tr.policy_input} encoding is deterministic, so an "
+                "equivariant agent would stay at the symmetric fixed point; use 'stochastic_first_action'"
+            )
         positive = {
             "encoder.window": self.encoder.window,
             "encoder.times_per_episode": self.encoder.times_per_episode,
@@ -351,7 +365,12 @@ def load_preset(name_or_path: str) -> ExperimentConfig:
 
 #: keys whose default changed after run directories were written: a saved config without the key
 #: was trained with the old value, so resuming or evaluating it must keep that value
-CHANGED_DEFAULTS = {"train.sample_confidence": False, "train.grid_smoothing": 0.0}
+CHANGED_DEFAULTS = {
+    "train.sample_confidence": False,
+    "train.grid_smoothing": 0.0,
+    "encoder.reward_gradient_scale": 0.0,
+    "train.initial_recon_steps": 0,
+}
 
 
 def config_from_dict(data: dict) -> ExperimentConfig:

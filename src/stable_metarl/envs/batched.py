@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from stable_metarl.envs.toy import ToyMetaEnv, toy_step
+from stable_metarl.envs.toy_dynamics import toy_step
 
 
 class BatchedToyEnv:
-    def __init__(self, env: ToyMetaEnv, num_envs: int, schedule=None) -> None:
+    """``env``: a toy meta-env (its step size, dimension, horizon and task checks)."""
+
+    def __init__(self, env, num_envs: int, schedule=None) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs={num_envs}: expected >= 1")
         self.env, self.num_envs, self.schedule = env, int(num_envs), schedule

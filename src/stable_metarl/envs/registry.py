@@ -8,8 +8,9 @@ from stable_metarl.envs.nonstationary import NonStationaryEnv
 from stable_metarl.envs.toy import Toy1D, Toy1DMulti, Toy1DVelocity, Toy2D
 
 
-def _toy1d_nonstationary(**kwargs):
-    return NonStationaryEnv(Toy1D(), **kwargs)
+def _toy1d_nonstationary(horizon: int = 600, **kwargs):
+    """Three goals per episode at any horizon."""
+    return NonStationaryEnv(Toy1D(), horizon=horizon, period=kwargs.pop("period", max(-(-horizon // 3), 1)), **kwargs)
 
 
 def _mujoco(name):

@@ -3,8 +3,8 @@
 x_0 = 0, x <- x + step * clip(a, -1, 1), reward on the new position:
     goal family:      -||x' - g||
     velocity family:  -||(x' - x) / step - v||
-The dynamics live in ``toy_step`` (vectorised over any leading batch axis) and are shared by the
-single Gymnasium env and the batched env, so both step exactly the same arithmetic.
+The dynamics live in ``toy_dynamics.toy_step`` (vectorised over any leading batch axis) and are
+shared by the single Gymnasium env and the batched env, so both step exactly the same arithmetic.
 """
 
 from __future__ import annotations
@@ -12,23 +12,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from stable_metarl.envs.batched import BatchedToyEnv
 from stable_metarl.envs.task import EnvSymmetry, Task, TaskHolder, split_rng
+from stable_metarl.envs.toy_dynamics import FAMILY_NAMES, GOAL, VELOCITY, toy_step
 from stable_metarl.symmetry import Representation, cyclic, dihedral
 from stable_metarl.symmetry.group import FiniteGroup
-
-GOAL, VELOCITY = 0, 1
-FAMILY_NAMES = ("goal", "velocity")
-
-
-def toy_step(
-    x: np.ndarray, action: np.ndarray, family: np.ndarray, target: np.ndarray, step_size: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """x (..., d), action (..., d), family (...), target (..., d) -> (x', reward (...))."""
-    a = np.clip(action, -1.0, 1.0)
-    x_new = x + step_size * a
-    goal_err = np.sqrt(np.sum((x_new - target) ** 2, axis=-1))
-    vel_err = np.sqrt(np.sum((a - target) ** 2, axis=-1))  # (x' - x)/step == clipped a
-    return x_new, -np.where(family == VELOCITY, vel_err, goal_err)
 
 
 class ToyMetaEnv(TaskHolder, gym.Env):
@@ -133,9 +121,7 @@ class ToyMetaEnv(TaskHolder, gym.Env):
     def _group(self) -> FiniteGroup:
         raise NotImplementedError
 
-    def batched(self, num_envs: int):
-        from stable_metarl.envs.batched import BatchedToyEnv
-
+    def batched(self, num_envs: int) -> BatchedToyEnv:
         return BatchedToyEnv(self, num_envs)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stable_metarl.algorithms.collector import Rollout, rollout
+from stable_metarl.collection import Rollout, rollout
 from stable_metarl.eval.goal_inference import goal_inference
 from stable_metarl.eval.metrics import normalized_score
 
@@ -18,8 +18,14 @@ def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool)
     """Deterministic policy mean; returns per-split mean return and normalised score, and the rollouts."""
     results, rollouts = {}, {}
     for split, tasks in tasks_by_split.items():
+        batched = env.batched(len(tasks))
         ro = rollout(
-            agent, env.batched(len(tasks)), tasks, deterministic=True, stochastic_first_action=stochastic_first_action
+            agent,
+            agent.belief(batched),
+            batched,
+            tasks,
+            deterministic=True,
+            stochastic_first_action=stochastic_first_action,
         )
         results[split] = rollout_results(env, tasks, ro)
         if hasattr(agent, "decoder") and not agent.encodings_fixed:

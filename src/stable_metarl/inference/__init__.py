@@ -4,18 +4,15 @@ from stable_metarl.inference.decoder import TransitionDecoder
 from stable_metarl.inference.elbo import DecodeTargets, categorical_kl_to_uniform, elbo_loss, gaussian_kl
 from stable_metarl.inference.encoder import MixtureEncoder, Posterior
 from stable_metarl.inference.prior import SymmetricPrior
-from stable_metarl.inference.spaces import AgentSpaces, build_spaces
 from stable_metarl.inference.task_representation import TaskRepresentation
 
 __all__ = [
-    "AgentSpaces",
     "DecodeTargets",
     "MixtureEncoder",
     "Posterior",
     "SymmetricPrior",
     "TaskRepresentation",
     "TransitionDecoder",
-    "build_spaces",
     "categorical_kl_to_uniform",
     "elbo_loss",
     "gaussian_kl",

@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from stable_metarl.inference.spaces import AgentSpaces
 from stable_metarl.nn import EquivariantMLP, regular_hidden
+from stable_metarl.spaces import AgentSpaces
 from stable_metarl.symmetry import direct_sum
 
 

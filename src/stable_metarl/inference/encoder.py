@@ -8,8 +8,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from stable_metarl.inference.spaces import AgentSpaces
 from stable_metarl.nn import EquivariantGRU, EquivariantLinear, EquivariantMLP, regular_hidden
+from stable_metarl.spaces import AgentSpaces
 from stable_metarl.symmetry import direct_sum
 
 MIN_VARIANCE = 1e-6
@@ -59,22 +59,13 @@ class MixtureEncoder(nn.Module):
         self.spaces = spaces
         # Fixed per-field input scales keep GRU gates out of saturation (Toy1D positions reach 40,
         # rewards -25). A scalar per field commutes with every representation: still equivariant.
-        d, a = spaces.state.dim, spaces.action.dim
-        scale = torch.cat(
-            [
-                torch.full((d,), state_scale),
-                torch.ones(a),
-                torch.tensor([reward_scale]),
-                torch.full((d,), state_scale),
-                torch.ones(1),
-                # the reward change makes "did that step bring me closer?" a first-order input:
-                # with a dense reward it is where the task's side (sign, rotation) shows first
-                torch.tensor([reward_change_scale]),
-            ]
+        # the reward change makes "did that step bring me closer?" a first-order input: with a
+        # dense reward it is where the task's side (sign, rotation) shows first
+        self.layout = spaces.layout
+        scale = self.layout.per_field(
+            state=state_scale, action=1.0, reward=reward_scale, mask=1.0, reward_change=reward_change_scale
         )
         self.register_buffer("input_scale", scale, persistent=False)
-        self.mask_index = 2 * d + a + 1
-        self.state_dim = d
         # The step's displacement times its reward change, (s' - s)(r - r_prev): a finite-difference
         # estimate of the reward's gradient, which points toward a goal. It carries the task's side
         # in the state's representation (L_g ds times an invariant), so the GRU gets the product
@@ -143,12 +134,13 @@ class MixtureEncoder(nn.Module):
         """Transitions (..., D_tr) -> what the GRU reads: scaled, then through the input layers."""
         x = transitions * self.input_scale
         if self.reward_gradient_scale > 0:
-            d = self.state_dim
-            displacement = transitions[..., -2 - d : -2] - transitions[..., :d]
-            x = torch.cat([x, self.reward_gradient_scale * displacement * transitions[..., -1:]], dim=-1)
+            lay = self.layout
+            displacement = transitions[..., lay.next_obs] - transitions[..., lay.obs]
+            change = transitions[..., lay.reward_change, None]
+            x = torch.cat([x, self.reward_gradient_scale * displacement * change], dim=-1)
         if self.features is None:
             return x
-        mask = transitions[..., self.mask_index, None]  # a padded step stays a zero input
+        mask = transitions[..., self.layout.mask, None]  # a padded step stays a zero input
         return self.features(x) * mask
 
     def forward(self, window: torch.Tensor) -> Posterior:

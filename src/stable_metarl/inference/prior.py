@@ -13,7 +13,7 @@ import math
 import torch
 from torch import nn
 
-from stable_metarl.inference.spaces import AgentSpaces
+from stable_metarl.spaces import AgentSpaces
 
 
 class SymmetricPrior(nn.Module):

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from stable_metarl.inference.encoder import Posterior
-from stable_metarl.inference.spaces import AgentSpaces
+from stable_metarl.spaces import AgentSpaces
 from stable_metarl.symmetry import Representation, direct_sum
 
 

@@ -1,21 +1,21 @@
 # Half-cheetah target velocity on a short budget (13 epochs x 20 tasks x 200 steps = 52 k env
-# steps): a check that the pipeline runs on MuJoCo, far from the reference's millions of steps.
-# At this budget no method learns a forward gait, the oracle included, with 4x the SAC updates or
-# a reward scale of 1 or 5 too (benchmarks/results/suite_pilots/README.md); the reference runs'
-# logs reach a return of -35 after 240-276 k (CEMRL) and 505-695 k (PEARL) env steps.
+# steps): a check that the pipeline runs on MuJoCo, far from the reference's millions of steps;
+# no method learns a gait at this budget, the oracle included (docs/findings.md).
+# HalfCheetah has no symmetry: STABLE is the TIGR-style agent here.
 env:
   name: cheetah-vel
-  group: declared
 encoder:
-  latent_dim: 1
-  num_clusters: 2
   window: 16
-  objective: em
+  num_clusters: 2
   decode: episode
+  reward_change_scale: 0.0
+  reward_gradient_scale: 0.0
+  lr: 1.0e-3
+sac:
+  gamma: 0.99
 train:
   epochs: 13
-  tasks_per_epoch: 20
   initial_epochs: 2
-  recon_steps: 128
-  policy_steps: 1024
+  warmup_actions: policy
+  initial_recon_steps: 0
   eval_interval: 1

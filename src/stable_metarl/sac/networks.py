@@ -5,8 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from stable_metarl.inference.spaces import AgentSpaces
 from stable_metarl.nn import EquivariantMLP, TanhGaussianHead, regular_hidden, tanh_gaussian_sample
+from stable_metarl.spaces import AgentSpaces
 from stable_metarl.symmetry import Representation, direct_sum
 
 

@@ -29,7 +29,7 @@ from typing import Any
 
 import yaml
 
-from stable_metarl.algorithms.stable import TrainingDiverged
+from stable_metarl.algorithms.runner import TrainingDiverged
 from stable_metarl.config import ConfigError, ExperimentConfig
 from stable_metarl.sweep.space import Param, base_values, suggest
 from stable_metarl.sweep.trial import OBJECTIVE_SPLITS, run_trial

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from stable_metarl.algorithms.stable import TrainingRun
+from stable_metarl.algorithms.runner import TrainingRun
 from stable_metarl.config import ExperimentConfig, apply_overrides
 from stable_metarl.eval.metrics import stability
 

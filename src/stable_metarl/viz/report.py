@@ -44,7 +44,7 @@ def _velocity_dt(env) -> float:
 
 def _episode_figures(run_dir: str | Path, out: Path, suffix: str = "") -> list[Path]:
     """Position against goal, and the encoding, over one zero-shot episode per task of a run."""
-    from stable_metarl.algorithms.stable import load_experiment
+    from stable_metarl.algorithms.runner import load_experiment
 
     exp = load_experiment(run_dir)
     _, rollouts = exp.evaluate()

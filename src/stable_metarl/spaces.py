@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from stable_metarl.envs.task import EnvSymmetry
+from stable_metarl.replay.transition import TransitionLayout
 from stable_metarl.symmetry import Representation, cluster_permutation, direct_sum, trivial_group
 from stable_metarl.symmetry.group import FiniteGroup
 
@@ -41,8 +42,12 @@ class AgentSpaces:
         return self.trivial.copies(self.num_channels)
 
     @property
+    def layout(self) -> TransitionLayout:
+        return TransitionLayout(self.state.dim, self.action.dim)
+
+    @property
     def transition(self) -> Representation:
-        """(s, a, r, s', mask, r - r_prev) fed to the encoder GRU: L + K + 1 + L + 1 + 1."""
+        """The representation of ``layout``, (s, a, r, s', mask, r - r_prev): L + K + 1 + L + 1 + 1."""
         return direct_sum(self.state, self.action, self.trivial, self.state, self.trivial, self.trivial)
 
     @property

@@ -1,0 +1,229 @@
+"""Runs a training method in a run directory, an epoch at a time.
+
+The run directory gets config.yaml, metrics.jsonl (one record per epoch, with its cumulative
+wall clock), TensorBoard events, checkpoints/last.pt (atomic, everything needed to continue
+bit for bit on CPU) and, at the end, summary.json / summary.md. Any ``Experiment`` runs here:
+STABLE (and its TIGR-style and oracle variants) and PEARL.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from stable_metarl.algorithms.checkpoint import load_checkpoint, save_checkpoint
+from stable_metarl.algorithms.experiment import Experiment
+from stable_metarl.algorithms.pearl import PearlExperiment
+from stable_metarl.algorithms.stable import StableExperiment
+from stable_metarl.config import ExperimentConfig, load_run_config
+from stable_metarl.eval.metrics import stability, time_to_threshold
+from stable_metarl.sac.trainer import NonFiniteLossError
+from stable_metarl.utils.io import atomic_write_text
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN/inf; the last good checkpoint is kept."""
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    summary: dict
+
+
+def _read_metrics(path: Path, upto_epoch: int) -> list[dict]:
+    if not path.exists():
+        return []
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [r for r in rows if r["epoch"] <= upto_epoch]
+
+
+def summarize(cfg: ExperimentConfig, metrics: list[dict], wall_s: float) -> dict:
+    evals = [m for m in metrics if "eval/test_score" in m]
+    summary = {"epochs": metrics[-1]["epoch"] if metrics else 0, "wall_clock_s": wall_s}
+    if metrics:
+        summary["env_steps"] = metrics[-1]["env_steps"]
+    for split in ("test", "ood"):
+        scores = [m[f"eval/{split}_score"] for m in evals]
+        if scores:
+            st = stability(scores)
+            summary[split] = {"final_score": scores[-1], **st, "scores": scores}
+            summary[split]["returns"] = [m[f"eval/{split}_return"] for m in evals if f"eval/{split}_return" in m]
+        protocol = [m[f"eval/{split}_protocol_score"] for m in evals if f"eval/{split}_protocol_score" in m]
+        if protocol:  # PEARL's own protocol (exploration episodes first), reported beside zero-shot
+            summary[f"{split}_protocol"] = {"final_score": protocol[-1], **stability(protocol), "scores": protocol}
+            key = f"eval/{split}_protocol_return"
+            summary[f"{split}_protocol"]["returns"] = [m[key] for m in evals if key in m]
+    summary["eval_epochs"] = [m["epoch"] for m in evals]
+    summary["eval_env_steps"] = [m["env_steps"] for m in evals]
+    # runs logged before records kept their wall clock have none
+    walls = [m["wall_clock_s"] for m in evals] if all("wall_clock_s" in m for m in evals) else None
+    summary["eval_wall_clock_s"] = walls
+    for split in ("test", "ood"):
+        if split in summary:
+            summary[split]["time_to_threshold"] = time_to_threshold(
+                summary[split]["scores"], summary["eval_env_steps"], walls
+            )
+    summary["group"] = cfg.env.group
+    summary["algorithm"] = cfg.train.algorithm
+    summary["env"] = cfg.env.name
+    summary["seed"] = cfg.train.seed
+    return summary
+
+
+def _summary_markdown(summary: dict) -> str:
+    algo = summary.get("algorithm", "stable")
+    lines = [f"# Run summary — {summary['env']} ({algo}, group: {summary['group']}, seed {summary['seed']})", ""]
+    steps, wall = summary.get("env_steps", 0), summary["wall_clock_s"]
+    lines.append(f"- epochs: {summary['epochs']}, env steps: {steps}, wall clock: {wall:.0f} s")
+    for split in ("test", "ood", "test_protocol", "ood_protocol"):
+        if split in summary:
+            s = summary[split]
+            lines.append(
+                f"- {split}: final normalised score {s['final_score']:.3f}, peak {s['peak']:.3f}, "
+                f"last-20% mean {s['last_window']:.3f}, stability {s['stability']:.3f}"
+            )
+    for split in ("test", "ood"):
+        for thr, hit in summary.get(split, {}).get("time_to_threshold", {}).items():
+            when = "never" if hit["env_steps"] is None else f"{hit['env_steps']} env steps"
+            if hit.get("wall_clock_s") is not None:
+                when += f", {hit['wall_clock_s']:.0f} s"
+            lines.append(f"- {split} score >= {thr} first at: {when}")
+    return "\n".join(lines) + "\n"
+
+
+class TrainingRun:
+    """One run directory being trained, an epoch at a time (``train`` loops it; sweeps step
+    several seeds in lockstep so that they can report and be pruned together).
+
+    The run directory holds config.yaml, metrics.jsonl, TensorBoard events, checkpoints/last.pt
+    and, after ``finish``, summary.json and summary.md. With ``resume`` the run continues from
+    its checkpoint and the metrics written after it are dropped.
+    """
+
+    def __init__(self, cfg: ExperimentConfig | None, run_dir: str | Path, *, resume: bool = False) -> None:
+        self.run_dir = Path(run_dir)
+        self.ckpt = self.run_dir / "checkpoints" / "last.pt"
+        if resume:
+            if not self.ckpt.exists():
+                raise FileNotFoundError(f"--resume: no checkpoint at {self.ckpt}")
+            cfg = load_run_config(self.run_dir)
+        assert cfg is not None, "a new run needs a config"
+        self.cfg = cfg
+        self.exp = make_experiment(cfg)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.metrics_path = self.run_dir / "metrics.jsonl"
+        self.metrics: list[dict] = []
+        self.wall_before = 0.0
+        if resume:
+            state = load_checkpoint(self.ckpt)
+            self.exp.load_state_dict(state)
+            self.wall_before = float(state.get("wall_clock_s", 0.0))
+            self.metrics = _read_metrics(self.metrics_path, self.exp.epoch)  # drop epochs after the checkpoint
+            atomic_write_text(self.metrics_path, "".join(json.dumps(m) + "\n" for m in self.metrics))
+        else:
+            atomic_write_text(self.run_dir / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+            atomic_write_text(self.metrics_path, "")
+        self.writer = _tensorboard(self.run_dir)
+        self.start = time.perf_counter()
+
+    @property
+    def done(self) -> bool:
+        return self.exp.epoch >= self.cfg.train.epochs
+
+    def step(self) -> dict:
+        """Train one epoch, log it, checkpoint it; raises TrainingDiverged on a non-finite loss."""
+        exp = self.exp
+        try:
+            record = exp.run_epoch()
+        except NonFiniteLossError as err:
+            raise TrainingDiverged(
+                f"training diverged: {err} in epoch {exp.epoch + 1}; the last good checkpoint "
+                f"(epoch {exp.epoch}) is kept at {self.ckpt}"
+            ) from err
+        # cumulative, resumed runs included: what time-to-threshold reads
+        record["wall_clock_s"] = self.wall_before + time.perf_counter() - self.start
+        self.metrics.append(record)
+        with self.metrics_path.open("a") as f:
+            f.write(json.dumps(record) + "\n")
+        if self.writer is not None:
+            for k, v in record.items():
+                if isinstance(v, float | int) and k != "epoch":
+                    self.writer.add_scalar(k, v, record["epoch"])
+        if exp.epoch % self.cfg.train.checkpoint_interval == 0 or self.done:
+            state = exp.state_dict()
+            state["wall_clock_s"] = self.wall_before + time.perf_counter() - self.start
+            save_checkpoint(self.ckpt, state)
+        return record
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+    def finish(self) -> TrainResult:
+        """Write summary.json / summary.md of the epochs run so far."""
+        self.close()
+        summary = summarize(self.cfg, self.metrics, self.wall_before + time.perf_counter() - self.start)
+        atomic_write_text(self.run_dir / "summary.json", json.dumps(summary, indent=2))
+        atomic_write_text(self.run_dir / "summary.md", _summary_markdown(summary))
+        return TrainResult(self.run_dir, summary)
+
+
+def train(
+    cfg: ExperimentConfig | None,
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after_epochs: int | None = None,
+) -> TrainResult:
+    """Train (or continue with ``resume``) in ``run_dir``. ``stop_after_epochs`` ends early, as a kill would."""
+    run = TrainingRun(cfg, run_dir, resume=resume)
+    bar = _progress(run.cfg.train.epochs, run.exp.epoch, progress)
+    try:
+        while not run.done:
+            if stop_after_epochs is not None and run.exp.epoch >= stop_after_epochs:
+                break
+            record = run.step()
+            if bar is not None:
+                bar.update(1)
+                if "eval/test_score" in record:
+                    bar.set_postfix(test=f"{record['eval/test_score']:.2f}", ood=f"{record['eval/ood_score']:.2f}")
+    finally:
+        if bar is not None:
+            bar.close()
+        run.close()
+    return run.finish()
+
+
+def make_experiment(cfg: ExperimentConfig) -> Experiment:
+    """The experiment for ``train.algorithm``: STABLE (TIGR-style with the trivial group) or PEARL."""
+    return {"stable": StableExperiment, "pearl": PearlExperiment}[cfg.train.algorithm](cfg)
+
+
+def load_experiment(run_dir: str | Path) -> Experiment:
+    run_dir = Path(run_dir)
+    exp = make_experiment(load_run_config(run_dir))
+    exp.load_state_dict(load_checkpoint(run_dir / "checkpoints" / "last.pt"))
+    return exp
+
+
+def _tensorboard(run_dir: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # TensorBoard is optional at run time
+        return None
+    return SummaryWriter(str(run_dir / "tb"))
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc="epochs", unit="epoch")
