@@ -15,7 +15,7 @@ started once per core (``taskset -c K python benchmarks/suite.py --set train.thr
 what is missing of the plan, each worker taking the next free job; a dead worker's job is taken
 over and resumes from its checkpoint. ``--shard k/n`` still splits a job list up front.
 
-``--adopt ENV/METHOD=DIR`` reuses the finished runs DIR/seed<S> (of benchmarks/toy1d.py, say)
+``--adopt ENV/METHOD=DIR`` reuses the finished runs DIR/seed<S>
 as those jobs' runs when their configs equal the jobs' configs key by key; it refuses otherwise.
 """
 

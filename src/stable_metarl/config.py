@@ -104,7 +104,7 @@ class SACConfig:
     #: the critic learns returns of sign(r) log(1 + |r|). Monotone per step: where one policy
     #: maximises every step's reward (full speed toward the target, on the toy envs) it stays the
     #: best, but tasks with 10x smaller rewards (Toy1D-multi's velocity family) weigh more in the
-    #: fit. Tried there, it did not help that family (benchmarks/results/suite_pilots/README.md)
+    #: fit. Tried there, it did not help that family (benchmarks/archive/suite_pilots/README.md)
     symlog_rewards: bool = False
     target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
     init_alpha: float = 0.1  #: initial temperature
@@ -124,8 +124,8 @@ class PearlConfig:
     lr: float = 3e-4  #: encoder learning rate (reference: 3e-4)
     #: weight of the KL to N(0, I), summed over the meta-batch. The reference's 0.1 goes with its
     #: rewards scaled by 5; this SAC scales them by 0.1, and at 0.1 the KL outweighs the critic loss
-    #: that trains the encoder 7-11x (benchmarks/pearl_probe.py). Toy1D pilots, seeds 0 and 1
-    #: (benchmarks/results/suite_pilots/README.md): 0.001 and 0.004 score alike, 0.016 a little
+    #: that trains the encoder 7-11x (benchmarks/probes/pearl_probe.py). Toy1D pilots, seeds 0 and 1
+    #: (benchmarks/archive/suite_pilots/README.md): 0.001 and 0.004 score alike, 0.016 a little
     #: lower and 0.1 far lower; 0.004 is the largest weight as good as the best
     kl_weight: float = 0.004
     meta_batch: int = 16  #: tasks per SAC update, each with its own posterior (reference: 16)
@@ -175,8 +175,8 @@ class TrainConfig:
     sample_confidence: bool = True
     #: policy_input="sample": the sample goes into its channel's own copy of the latent space, so
     #: the policy cannot read one family's z as another's (a Toy1D-multi run read target
-    #: velocities as goals: benchmarks/family_probe.py). Tried there, it made both families worse
-    #: (benchmarks/results/suite_pilots/README.md)
+    #: velocities as goals: benchmarks/probes/family_probe.py). Tried there, it made both families worse
+    #: (benchmarks/archive/suite_pilots/README.md)
     channel_slots: bool = False
     oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
     #: policy_input="sample": z = mean + latent_noise * std * eps of the sampled component (1: a

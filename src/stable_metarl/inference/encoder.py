@@ -77,7 +77,7 @@ class MixtureEncoder(nn.Module):
         # Optional ReLU layers on each transition before the GRU. Reading the task's side from a
         # transition takes products of sign-carrying inputs with invariant ones (sign(x) |r|),
         # which a plain GRU learns quickly when train goals lie on one side and slowly on the
-        # symmetric problem an equivariant GRU faces (benchmarks/regression_probe.py).
+        # symmetric problem an equivariant GRU faces (benchmarks/probes/regression_probe.py).
         self.features = None
         gru_in = spaces.transition
         if self.reward_gradient_scale > 0:

@@ -44,7 +44,7 @@ class TaskRepresentation:
         # ``sample`` + channel slots: the sample goes into its channel's own copy of the latent space
         # (zeros in the others), so one z value means different tasks in different channels. With a
         # single latent slot the policy must learn to gate z by the one-hot channel, and a Toy1D-multi
-        # run read target velocities as goals (benchmarks/family_probe.py). The channel c is invariant,
+        # run read target velocities as goals (benchmarks/probes/family_probe.py). The channel c is invariant,
         # so each slot transforms by J_g like z itself.
         self.channel_slots = channel_slots and mode == "sample"
         C, O = spaces.num_channels, spaces.num_orbits

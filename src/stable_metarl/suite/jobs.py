@@ -268,7 +268,7 @@ def task_families(tasks: list) -> list[str] | None:
 
 
 def adopt_run(env: str, method: str, seed: int, source: Path, *, runs_dir: Path, overrides: dict) -> Path:
-    """Reuse a finished run trained elsewhere (e.g. by benchmarks/toy1d.py) as this job's run.
+    """Reuse a finished run trained elsewhere (e.g. by a sweep) as this job's run.
 
     Only if its saved config equals the job's config key by key (the run is then the one the
     suite would train: training is deterministic on CPU); otherwise a ValueError names the keys

@@ -2,7 +2,7 @@
 print the first epoch whose metrics differ (docs/baselines.md: the two are the same computation
 up to float rounding).
 
-    python benchmarks/compare_relabel_modes.py --preset toy1d --epochs 7
+    python benchmarks/probes/compare_relabel_modes.py --preset toy1d --epochs 7
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ tasks' posterior means are (their spread over the mean posterior std) and, on 1-
 correlation of each latent dimension with the target; and the two losses that train the encoder
 (the critic's and the weighted KL, from the run's metrics). Writes --out (JSON) if given.
 
-    python benchmarks/pearl_probe.py RUN_DIR [RUN_DIR ...] [--out FILE]
+    python benchmarks/probes/pearl_probe.py RUN_DIR [RUN_DIR ...] [--out FILE]
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ encoder's GRU with a linear head, supervised, to regress the *active* task param
   a random group element (the declared representations): the symmetric problem without
   equivariant layers. If it learns as slowly as ``declared``, the layers are not the culprit.
 
-    python benchmarks/regression_probe.py PRESET [key=value ...] [--steps 400] [--every 50]
+    python benchmarks/probes/regression_probe.py PRESET [key=value ...] [--steps 400] [--every 50]
         [--probes declared trivial trivial-mirrored] [--out FILE]
 """
 

@@ -5,7 +5,7 @@ policy's latent sample z and the cluster probabilities at a few steps, and write
 RUN_DIR/trace_small_goals.json. This is how the stall near x = 0 was found: a sharp, correct
 posterior and a policy that still outputs a ~ 0 there.
 
-    python benchmarks/toy1d_trace.py RUN_DIR [--goals 8] [--split test]
+    python benchmarks/probes/toy1d_trace.py RUN_DIR [--goals 8] [--split test]
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     parser.add_argument("--goals", type=int, default=8)
     parser.add_argument("--split", default="test", choices=["test", "ood"])
     args = parser.parse_args(argv)
-    torch.manual_seed(0)  # the episode's latent-sampling noise: the episodes toy1d_task_scores.py scores
+    torch.manual_seed(0)  # the episode's latent-sampling noise: reproducible episodes
     exp = load_experiment(args.run_dir)
     tasks = exp.eval_tasks[args.split]
     ro = exp.evaluate()[1][args.split]

@@ -8,7 +8,7 @@ estimate and target (the latent's sign and scale are the encoder's own, and may 
 families). For the velocity family it also checks whether each episode ends where the goal
 family's estimate-to-goal map would put a goal (``goal_reading``). Writes --out (JSON) if given.
 
-    python benchmarks/family_probe.py RUN_DIR [RUN_DIR ...] [--out FILE] [--tasks]
+    python benchmarks/probes/family_probe.py RUN_DIR [RUN_DIR ...] [--out FILE] [--tasks]
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ from one of the RL loop (how the Toy2D preset's encoder width was chosen). With 
 task channels it also prints q(c) per task family over the buffer's second half-episodes, and
 the separation (1 = each family its own channel, 1/C = none), as the suite does for Toy1D-multi.
 
-    python benchmarks/elbo_fit.py PRESET [key=value ...] [--steps 1200] [--every 200]
+    python benchmarks/probes/elbo_fit.py PRESET [key=value ...] [--steps 1200] [--every 200]
 """
 
 from __future__ import annotations
