@@ -5,14 +5,15 @@ ELBO, and measures, for every stored episode at step 150, (a) how often the sign
 implied by the decoder (decoded reward at s=+3 vs s=-3 under the most likely component) is
 right, and (b) the mean probability of the most likely component. An equivariant encoder can
 only get the sign from the trajectory (never from the one-sided training distribution), so this
-isolates the inference problem from RL. Writes benchmarks/archive/diagnose_sign_inference.json.
+isolates the inference problem from RL. Writes benchmarks/results/diagnose_sign_inference.json.
 
 ``--supervised`` is the capacity check: it mirrors every other episode (so both signs occur),
 trains the same encoder by cross-entropy on the goal's sign (cluster 0 <-> g > 0, an
 equivariant labelling) with encoder.num_clusters=2, and reports held-out accuracy at steps
-10/50/150. Writes benchmarks/archive/diagnose_sign_supervised.json.
+10/50/150. Writes benchmarks/results/diagnose_sign_supervised.json.
 
-    python benchmarks/probes/diagnose_sign_inference.py [--steps 1000] [--supervised] [--scripted] [--out FILE] [key=value ...]
+    python benchmarks/probes/diagnose_sign_inference.py [--steps 1000] [--supervised] [--scripted]
+        [--out FILE] [key=value ...]
 """
 
 from __future__ import annotations
@@ -144,7 +145,7 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--scripted", action="store_true", help="replace the data by scripted episodes that move, then stop"
     )
-    parser.add_argument("--out", help="result file (default: benchmarks/archive/diagnose_sign_inference.json)")
+    parser.add_argument("--out", help="result file (default: benchmarks/results/diagnose_sign_inference.json)")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
     overrides = parse_overrides(args.overrides)
