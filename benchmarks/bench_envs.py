@@ -8,7 +8,6 @@ Writes benchmarks/results/envs.json and prints a table (median of --repeats).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -20,6 +19,7 @@ import numpy as np
 
 import stable_metarl  # noqa: F401  (registers the envs)
 from stable_metarl.envs import Toy1D
+from stable_metarl.utils.io import strict_dumps
 
 RESULTS = Path(__file__).parent / "results" / "envs.json"
 
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
     out = {"repeats": args.repeats, "cpu_count": os.cpu_count(), "rows": rows, "mujoco_steps_per_s": mujoco}
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     tmp = RESULTS.with_suffix(".tmp")
-    tmp.write_text(json.dumps(out, indent=2))
+    tmp.write_text(strict_dumps(out, indent=2))
     os.replace(tmp, RESULTS)
     print("| B | batched steps/s | SyncVectorEnv steps/s | ratio |")
     print("|---|---|---|---|")

@@ -16,7 +16,6 @@ suite trains: one single-threaded run per core).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -29,6 +28,7 @@ from torch import nn
 from stable_metarl.nn import EquivariantGRU, EquivariantMLP, clear_basis_cache, regular_hidden
 from stable_metarl.nn.gru_scan import gru_sequence
 from stable_metarl.symmetry import Representation, cyclic, dihedral
+from stable_metarl.utils.io import strict_dumps
 
 RESULTS = Path(__file__).parent / "results" / "layers.json"
 BATCH = 256
@@ -208,7 +208,7 @@ def main(argv=None) -> int:
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     tmp = RESULTS.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(out, indent=2))
+    tmp.write_text(strict_dumps(out, indent=2))
     os.replace(tmp, RESULTS)
     cols = ["mlp_eval", "mlp_train", "gru_eval", "gru_train", "gru_train_vs_torch", "gru_train_encoder_sizes_vs_torch"]
     heads = " | ".join(c + " ratio [min, max]" for c in cols)

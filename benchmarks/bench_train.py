@@ -13,7 +13,6 @@ The reference code takes about 8 500 s for such an epoch on this kind of machine
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -25,6 +24,7 @@ import torch
 from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.collection import rollout
 from stable_metarl.config import ExperimentConfig, apply_overrides
+from stable_metarl.utils.io import strict_dumps
 
 RESULTS = Path(__file__).parent / "results" / "train_throughput.json"
 
@@ -88,9 +88,9 @@ def main(argv=None) -> int:
     out.update({"torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count(), "reference_epoch_s": 8500})
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     tmp = RESULTS.with_suffix(".tmp")
-    tmp.write_text(json.dumps(out, indent=2))
+    tmp.write_text(strict_dumps(out, indent=2))
     os.replace(tmp, RESULTS)
-    print(json.dumps(out, indent=2))
+    print(strict_dumps(out, indent=2))
     return 0
 
 

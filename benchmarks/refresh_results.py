@@ -22,7 +22,7 @@ from stable_metarl.config import config_from_dict
 from stable_metarl.envs.registry import make_env
 from stable_metarl.suite.aggregate import stored_overrides
 from stable_metarl.suite.jobs import run_suite, task_families
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 HERE = Path(__file__).resolve().parent
 
@@ -40,7 +40,7 @@ def add_families(path: Path) -> bool:
                 r[key]["task_families"] = task_families(tasks)
                 changed = True
     if changed:
-        atomic_write_text(path, json.dumps(r, indent=2))
+        atomic_write_text(path, strict_dumps(r, indent=2))
     return changed
 
 
@@ -68,7 +68,7 @@ def add_episodes(path: Path, results_dir: Path, runs_dir: Path) -> bool:
         atomic_write_text(path, old_text)
         raise
     new["wall_clock_s"], new["run_dir"] = old["wall_clock_s"], old["run_dir"]
-    atomic_write_text(path, json.dumps(new, indent=2))
+    atomic_write_text(path, strict_dumps(new, indent=2))
     return True
 
 

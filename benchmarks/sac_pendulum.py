@@ -25,7 +25,7 @@ from torch import nn
 from stable_metarl.sac import EnsembleCritic, Policy, SACBatch, SACTrainer
 from stable_metarl.spaces import AgentSpaces
 from stable_metarl.symmetry import Representation, cluster_permutation, trivial_group
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 RESULTS = Path(__file__).parent / "results" / "sac_pendulum.json"
 PER_SEED = Path(__file__).parent / "results" / "sac_pendulum"
@@ -188,7 +188,7 @@ def aggregate() -> dict:
     if seeds:
         out["mean_last10"] = float(np.mean([s["last10_mean_return"] for s in seeds]))
         out["worst_seed_last10"] = float(np.min([s["last10_mean_return"] for s in seeds]))
-    atomic_write_text(RESULTS, json.dumps(out, indent=2))
+    atomic_write_text(RESULTS, strict_dumps(out, indent=2))
     return out
 
 
@@ -201,11 +201,11 @@ def main(argv=None) -> int:
     PER_SEED.mkdir(parents=True, exist_ok=True)
     if args.throughput:
         tp = throughput()
-        atomic_write_text(PER_SEED / "throughput.json", json.dumps(tp, indent=2))
-        print(json.dumps(tp), flush=True)
+        atomic_write_text(PER_SEED / "throughput.json", strict_dumps(tp, indent=2))
+        print(strict_dumps(tp), flush=True)
     for seed in args.seeds:  # one file per seed: instances with disjoint seeds can run in parallel
         res = run_seed(seed, args.steps)
-        atomic_write_text(PER_SEED / f"seed{seed}.json", json.dumps(res, indent=2))
+        atomic_write_text(PER_SEED / f"seed{seed}.json", strict_dumps(res, indent=2))
         print(seed, res["last10_mean_return"], f"{res['wall_clock_s']:.0f}s", flush=True)
         aggregate()
     aggregate()

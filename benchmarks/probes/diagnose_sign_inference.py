@@ -19,7 +19,6 @@ equivariant labelling) with encoder.num_clusters=2, and reports held-out accurac
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -30,7 +29,7 @@ import torch
 from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.collection import rollout
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 RESULTS = Path(__file__).parent.parent / "results" / "diagnose_sign_inference.json"
 
@@ -133,7 +132,7 @@ def supervised(exp: StableExperiment, steps: int) -> dict:
                 p = exp.agent.posterior_at(replay, test_rows, at).probs.reshape(len(test_rows), 3, 2)
                 acc = [(p[:, j].argmax(-1) == label[test_rows]).float().mean().item() for j in range(3)]
             curve.append({"step": step, "loss": loss.item(), "held_out_sign_accuracy_t10_50_150": acc})
-            print(json.dumps(curve[-1]), flush=True)
+            print(strict_dumps(curve[-1]), flush=True)
     return {"curve": curve}
 
 
@@ -163,7 +162,7 @@ def main(argv=None) -> int:
         scripted_episodes(exp)
     if args.supervised:
         out = supervised(exp, args.steps) | {"overrides": overrides, "episodes": exp.replay.size}
-        atomic_write_text(RESULTS.with_name("diagnose_sign_supervised.json"), json.dumps(out, indent=2))
+        atomic_write_text(RESULTS.with_name("diagnose_sign_supervised.json"), strict_dumps(out, indent=2))
         return 0
     goals = torch.tensor([exp.train_tasks[i].target[0] for i in exp.replay.task_id[: exp.replay.size]])
     curve = []
@@ -182,7 +181,7 @@ def main(argv=None) -> int:
                     "elapsed_s": time.perf_counter() - t0,
                 }
             )
-            print(json.dumps(curve[-1]), flush=True)
+            print(strict_dumps(curve[-1]), flush=True)
     out = {
         "overrides": parse_overrides(args.overrides),
         "scripted": args.scripted,
@@ -191,8 +190,8 @@ def main(argv=None) -> int:
         "mean_abs_x_at_150": exp.replay.obs[: exp.replay.size, 150, 0].abs().mean().item(),
         "curve": curve,
     }
-    atomic_write_text(Path(args.out) if args.out else RESULTS, json.dumps(out, indent=2))
-    print(json.dumps(out["decoded_side"]))
+    atomic_write_text(Path(args.out) if args.out else RESULTS, strict_dumps(out, indent=2))
+    print(strict_dumps(out["decoded_side"]))
     return 0
 
 

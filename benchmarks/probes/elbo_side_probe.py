@@ -12,7 +12,6 @@ goal's error after t transitions. Compares encoder settings in seconds instead o
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -23,7 +22,7 @@ import torch
 from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.eval.goal_inference import goal_inference
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
 @torch.no_grad()
@@ -68,7 +67,7 @@ def main(argv=None) -> int:
                 flush=True,
             )
     if args.out:
-        atomic_write_text(args.out, json.dumps({"preset": args.preset, "overrides": args.overrides, "curve": curve}))
+        atomic_write_text(args.out, strict_dumps({"preset": args.preset, "overrides": args.overrides, "curve": curve}))
     return 0
 
 

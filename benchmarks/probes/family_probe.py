@@ -14,7 +14,6 @@ family's estimate-to-goal map would put a goal (``goal_reading``). Writes --out 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -23,7 +22,7 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
 
@@ -123,7 +122,7 @@ def main(argv=None) -> int:
                     )
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.out, json.dumps(results, indent=2))
+        atomic_write_text(args.out, strict_dumps(results, indent=2))
         print(f"wrote {args.out}")
     return 0
 

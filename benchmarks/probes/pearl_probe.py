@@ -25,7 +25,7 @@ from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.collection import rollout
 from stable_metarl.eval.evaluator import rollout_results
 from stable_metarl.eval.metrics import iqm
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
 def probe_run(run_dir: Path) -> dict:
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
             )
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(args.out, json.dumps({"runs": runs}, indent=2))
+        atomic_write_text(args.out, strict_dumps({"runs": runs}, indent=2))
     return 0
 
 

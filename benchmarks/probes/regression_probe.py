@@ -18,7 +18,6 @@ encoder's GRU with a linear head, supervised, to regress the *active* task param
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -31,7 +30,7 @@ from stable_metarl.config import apply_overrides, load_preset, parse_overrides
 from stable_metarl.envs.nonstationary import TaskSchedule
 from stable_metarl.nn import EquivariantLinear
 from stable_metarl.spaces import build_spaces
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 TARGET_SCALE = 0.1  # Toy goals reach 25: keeps the regression targets near the GRU's output scale
 
@@ -117,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is not None:
         record = {"preset": args.preset, "overrides": overrides, "steps": args.steps, "every": args.every,
                   "seed": args.seed, "mse": curves}  # fmt: skip
-        atomic_write_text(args.out, json.dumps(record, indent=1))
+        atomic_write_text(args.out, strict_dumps(record, indent=1))
     return 0
 
 

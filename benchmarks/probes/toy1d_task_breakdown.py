@@ -7,14 +7,13 @@ steps and at the end, and how far it hovers from the goal over the last 50 steps
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from stable_metarl.algorithms.runner import load_experiment
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
 def main(argv=None) -> int:
@@ -45,7 +44,7 @@ def main(argv=None) -> int:
         for r in rows:
             print("  " + "  ".join(f"{k} {v:6.2f}" for k, v in r.items()))
     if args.out:
-        atomic_write_text(args.out, json.dumps(out, indent=2))
+        atomic_write_text(args.out, strict_dumps(out, indent=2))
     return 0
 
 

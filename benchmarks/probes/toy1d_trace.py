@@ -11,7 +11,6 @@ posterior and a policy that still outputs a ~ 0 there.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np
 import torch
 
 from stable_metarl.algorithms.runner import load_experiment
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 STEPS = [0, 1, 2, 3, 4, 6, 8, 12, 20, 40, 80, 199]
 
@@ -52,7 +51,7 @@ def main(argv=None) -> int:
         print(f"g = {goals[i]:6.2f}  return {float(ro.returns[i]):8.1f}")
         for s in steps:
             print(f"   t={s['t']:3d}  x={s['x']:6.2f}  a={s['a']:5.2f}  z={s['z']:6.2f}  q={s['probs']}")
-    atomic_write_text(args.run_dir / "trace_small_goals.json", json.dumps(out, indent=1))
+    atomic_write_text(args.run_dir / "trace_small_goals.json", strict_dumps(out, indent=1))
     return 0
 
 

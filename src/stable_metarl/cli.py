@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from stable_metarl.config import ConfigError, apply_overrides, load_preset, parse_overrides
+from stable_metarl.utils.io import strict_dumps
 
 #: the demo trains the main preset as it is, for fewer epochs
 DEMO_EPOCHS = 16
@@ -47,7 +48,7 @@ def _eval(args) -> int:
     exp = load_experiment(args.run_dir)
     results, _ = exp.evaluate()
     out = {split: {k: v for k, v in r.items() if k != "scores"} for split, r in results.items()}
-    print(json.dumps({"epoch": exp.epoch, **out}, indent=2))
+    print(strict_dumps({"epoch": exp.epoch, **out}, indent=2))
     return 0
 
 
@@ -90,7 +91,7 @@ def _sweep(args) -> int:
     best = summary.get("best")
     print(f"sweep directory: {sweep_dir}")
     if best:
-        print(f"best: {json.dumps(best, default=str)}")
+        print(f"best: {strict_dumps(best, default=str)}")
     if (sweep_dir / "trials.md").exists():
         print((sweep_dir / "trials.md").read_text())
     return 0

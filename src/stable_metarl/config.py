@@ -171,7 +171,7 @@ class TrainConfig:
     policy_input: str = "sample"
     #: policy_input="sample": also give the policy the sampled component's probability and log-std,
     #: so it can tell a prior draw (episode start) from a sharp posterior. Without it, Toy1D's
-    #: equivariant agent stalls near x = 0 on small goals (benchmarks/results/toy1d_v1_*)
+    #: equivariant agent stalls near x = 0 on small goals (benchmarks/archive/toy1d_v1*)
     sample_confidence: bool = True
     #: policy_input="sample": the sample goes into its channel's own copy of the latent space, so
     #: the policy cannot read one family's z as another's (a Toy1D-multi run read target

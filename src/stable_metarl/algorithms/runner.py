@@ -8,7 +8,6 @@ STABLE (and its TIGR-style and oracle variants) and PEARL.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.config import ExperimentConfig, load_run_config
 from stable_metarl.eval.metrics import stability, time_to_threshold
 from stable_metarl.sac.trainer import NonFiniteLossError
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
 
 
 class TrainingDiverged(RuntimeError):
@@ -38,7 +37,7 @@ class TrainResult:
 def _read_metrics(path: Path, upto_epoch: int) -> list[dict]:
     if not path.exists():
         return []
-    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    rows = read_metrics(path)
     return [r for r in rows if r["epoch"] <= upto_epoch]
 
 
@@ -124,7 +123,7 @@ class TrainingRun:
             self.exp.load_state_dict(state)
             self.wall_before = float(state.get("wall_clock_s", 0.0))
             self.metrics = _read_metrics(self.metrics_path, self.exp.epoch)  # drop epochs after the checkpoint
-            atomic_write_text(self.metrics_path, "".join(json.dumps(m) + "\n" for m in self.metrics))
+            atomic_write_text(self.metrics_path, "".join(strict_dumps(m) + "\n" for m in self.metrics))
         else:
             atomic_write_text(self.run_dir / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
             atomic_write_text(self.metrics_path, "")
@@ -149,7 +148,7 @@ class TrainingRun:
         record["wall_clock_s"] = self.wall_before + time.perf_counter() - self.start
         self.metrics.append(record)
         with self.metrics_path.open("a") as f:
-            f.write(json.dumps(record) + "\n")
+            f.write(strict_dumps(record) + "\n")
         if self.writer is not None:
             for k, v in record.items():
                 if isinstance(v, float | int) and k != "epoch":
@@ -169,7 +168,7 @@ class TrainingRun:
         """Write summary.json / summary.md of the epochs run so far."""
         self.close()
         summary = summarize(self.cfg, self.metrics, self.wall_before + time.perf_counter() - self.start)
-        atomic_write_text(self.run_dir / "summary.json", json.dumps(summary, indent=2))
+        atomic_write_text(self.run_dir / "summary.json", strict_dumps(summary, indent=2))
         atomic_write_text(self.run_dir / "summary.md", _summary_markdown(summary))
         return TrainResult(self.run_dir, summary)
 

@@ -33,7 +33,7 @@ from stable_metarl.suite.jobs import (
     config_differences,
     job_config,
 )
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
 def _task_matrix(rows: list[dict], field: str) -> np.ndarray:
@@ -76,7 +76,8 @@ def split_aggregate(results: list[dict], key: str) -> dict:
     if not rows:
         return {}
     matrix = _task_matrix(rows, "task_scores")
-    agg = {"seeds": len(rows), "final_median": float(np.median([r["final"] for r in rows])), "measure": "score"}
+    finals = np.asarray([r["final"] for r in rows], dtype=np.float64)  # null (no score) reads as NaN
+    agg = {"seeds": len(rows), "final_median": float(np.median(finals)), "measure": "score"}
     if not np.isfinite(matrix).all() and all("task_returns" in r for r in rows):
         # no oracle to normalise by (MuJoCo): aggregate the returns themselves. Their curves are
         # NaN scores, so no stability follows below (a ratio to the peak means nothing for them).
@@ -174,7 +175,7 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
             "comparison": ood_comparison(rows),
             "declared_group_order": declared_group_order(load_preset(ENVS[env]).env.name),
         }
-    atomic_write_text(results_dir.parent / "suite.json", json.dumps(out, indent=2))
+    atomic_write_text(results_dir.parent / "suite.json", strict_dumps(out, indent=2))
     return out
 
 

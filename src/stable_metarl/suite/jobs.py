@@ -33,7 +33,7 @@ from stable_metarl.eval.metrics import (
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.suite.claims import claim_job, release_job
 from stable_metarl.suite.coverage import PLANNED_SEEDS
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ METHODS: dict[str, Method] = {
         equivariant=False,
         caveat=f"its KL weight (pearl.kl_weight={PearlConfig().kl_weight}) is not the reference's 0.1, which goes "
         "with rewards scaled by 5 where this SAC scales them by 0.1; Toy1D pilots picked it "
-        "(benchmarks/results/suite_pilots/README.md). The rows with the reference's weight show what it costs",
+        "(benchmarks/archive/suite_pilots/README.md). The rows with the reference's weight show what it costs",
     ),
     "pearl_reference_kl": Method(
         "PEARL, the reference's KL weight 0.1",
@@ -70,7 +70,7 @@ METHODS: dict[str, Method] = {
         equivariant=False,
         planned=False,
         caveat="the suite's PEARL until the weight was changed: its KL to N(0, I) outweighs the critic loss "
-        "that trains the encoder 7-11x and keeps the posterior wide (benchmarks/pearl_probe.py)",
+        "that trains the encoder 7-11x and keeps the posterior wide (benchmarks/probes/pearl_probe.py)",
     ),
     "oracle": Method(
         "Oracle SAC (true task, equivariant)", {"train.policy_input": "oracle", "train.symmetry_breaking": "none"}
@@ -256,7 +256,7 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
             out["channels"][split] = {"per_family": {str(k): v for k, v in table.items()}, "separation": sep}
     path = result_path(results_dir, env, method, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(out, indent=2))
+    atomic_write_text(path, strict_dumps(out, indent=2))
     return out
 
 

@@ -11,13 +11,12 @@ Tuner from ``SWEEP_DIR/ray`` and retries trials that errored or were interrupted
 from __future__ import annotations
 
 import copy
-import json
 from pathlib import Path
 
 from stable_metarl.sweep.space import base_values
 from stable_metarl.sweep.study import SweepSpec, make_sampler
 from stable_metarl.sweep.trial import run_trial
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
 def run_ray_sweep(spec: SweepSpec, *, address: str | None = None, cpus: int | None = None) -> dict:
@@ -105,5 +104,5 @@ def run_ray_sweep(spec: SweepSpec, *, address: str | None = None, cpus: int | No
     }
     if finished:
         summary["best"] = max(finished, key=lambda r: r["objective"])
-    atomic_write_text(Path(sweep_dir) / "sweep.json", json.dumps(summary, indent=2, default=str))
+    atomic_write_text(Path(sweep_dir) / "sweep.json", strict_dumps(summary, indent=2, default=str))
     return summary

@@ -17,7 +17,6 @@ heartbeat, which does the same for workers on other machines.
 from __future__ import annotations
 
 import copy
-import json
 import math
 import multiprocessing as mp
 import os
@@ -33,7 +32,7 @@ from stable_metarl.algorithms.runner import TrainingDiverged
 from stable_metarl.config import ConfigError, ExperimentConfig
 from stable_metarl.sweep.space import Param, base_values, suggest
 from stable_metarl.sweep.trial import OBJECTIVE_SPLITS, run_trial
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 SAMPLERS = ("grid", "random", "tpe")
 PRUNERS = ("median", "wilcoxon", "none")
@@ -354,7 +353,7 @@ def write_results(spec: SweepSpec, study) -> dict:
             summary["importances"] = {k: float(v) for k, v in optuna.importance.get_param_importances(study).items()}
         except (RuntimeError, ValueError) as err:  # e.g. all objectives equal
             summary["importances_error"] = str(err)
-    atomic_write_text(spec.sweep_dir / "sweep.json", json.dumps(summary, indent=2, default=str))
+    atomic_write_text(spec.sweep_dir / "sweep.json", strict_dumps(summary, indent=2, default=str))
     atomic_write_text(spec.sweep_dir / "trials.md", trials_markdown(summary))
     return summary
 

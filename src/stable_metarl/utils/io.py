@@ -46,6 +46,34 @@ def finite_or_none(obj):
     return obj
 
 
+def strict_dumps(obj, **kwargs) -> str:
+    """``json.dumps`` that strict parsers accept: non-finite floats become null."""
+    return json.dumps(finite_or_none(obj), allow_nan=False, **kwargs)
+
+
 def atomic_write_json(path: str | Path, obj, indent: int | None = 2) -> None:
     """Writes ``obj`` as strict JSON (non-finite floats as null), atomically."""
-    atomic_write_text(path, json.dumps(finite_or_none(obj), indent=indent, allow_nan=False))
+    atomic_write_text(path, strict_dumps(obj, indent=indent))
+
+
+def _nan_for_null(record: dict) -> dict:
+    return {k: float("nan") if v is None else v for k, v in record.items()}
+
+
+def read_metrics(path: str | Path) -> list[dict]:
+    """A run's metrics.jsonl, one record per epoch. Every value of a record is a number, so a null
+    (a non-finite value when written) reads back as NaN. A torn last line (the writer killed
+    mid-line) is dropped; any other unreadable line raises ValueError naming the file and line."""
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    records = []
+    for i, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            records.append(_nan_for_null(json.loads(line)))
+        except json.JSONDecodeError as err:
+            if i == len(lines):  # only the last line can be torn by a kill
+                break
+            raise ValueError(f"{path}, line {i}: not a JSON record ({err.msg}); the file is corrupt") from None
+    return records

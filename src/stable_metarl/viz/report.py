@@ -11,12 +11,12 @@ from pathlib import Path
 
 import yaml
 
-from stable_metarl.utils.io import atomic_write_text
+from stable_metarl.utils.io import atomic_write_text, read_metrics
 from stable_metarl.viz import plots
 
 
 def _metrics(run_dir: Path) -> list[dict]:
-    return [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    return read_metrics(run_dir / "metrics.jsonl")
 
 
 def run_label(run_dir: Path, summary: dict) -> str:
@@ -82,8 +82,8 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
     for rd, s in rows:
         t, o = s.get("test", {}), s.get("ood", {})
         nan = float("nan")
-        cells = [t.get("final_score", nan), o.get("final_score", nan), t.get("stability", nan)]
-        scores = " | ".join(f"{c:.3f}" for c in cells)
+        cells = [t.get("final_score"), o.get("final_score"), t.get("stability")]
+        scores = " | ".join(_cell(c) for c in cells)
         # runs summarised before returns were kept have none
         scores += "".join(f" | {(x.get('returns') or [nan])[-1]:.1f}" for x in (t, o))
         method = run_label(rd, s).split(" / ", 1)[1]
@@ -115,6 +115,11 @@ def _threshold_lines(rows: list[tuple[Path, dict]]) -> list[str]:
                     cells.append(f"{hit['env_steps'] / 1000:.0f} k" + ("" if wall is None else f", {wall:.0f} s"))
         lines.append(f"| {rd.name} | " + " | ".join(cells) + " |")
     return lines
+
+
+def _cell(value) -> str:
+    """A number to 3 decimals; an undefined one (null in strict JSON) as a dash."""
+    return "—" if value is None or value != value else f"{value:.3f}"
 
 
 def result_records(result: dict) -> list[dict]:
@@ -158,7 +163,7 @@ def write_results_report(
     ]
     for r in results:
         cells = " | ".join(
-            f"{r[k].get(m, float('nan')):.3f}" for k, m in (("test", "final"), ("ood", "final"), ("test", "stability"))
+            _cell(r[k].get(m)) for k, m in (("test", "final"), ("ood", "final"), ("test", "stability"))
         )
         lines.append(
             f"| {r['env']} | {labels.get(r['method'], r['method'])} | {r['seed']} | {cells} | {r['wall_clock_s']:.0f} |"
