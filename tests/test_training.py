@@ -68,7 +68,7 @@ def test_bad_config_gives_one_line_error(capsys):
         apply_overrides(ExperimentConfig(), {"sac.hidden": "wide"})
     with pytest.raises(ConfigError, match=r"train.relabel='sometimes': expected one of"):
         apply_overrides(ExperimentConfig(), {"train.relabel": "sometimes"}).validate()
-    with pytest.raises(ConfigError, match=r"train.grid_smoothing=-1.0: expected a value >= 0"):
+    with pytest.raises(ConfigError, match=r"train.grid_smoothing=-1.0: expected a value in \[0, 1000\]"):
         apply_overrides(ExperimentConfig(), {"train.grid_smoothing": -1.0}).validate()
     with pytest.raises(ConfigError, match="symmetry_breaking"):
         StableExperiment(tiny_cfg(**{"train.policy_input": "belief"}))

@@ -1,7 +1,9 @@
-"""Command line: ``stable-metarl train|eval|demo`` (SPEC §8).
+"""Command line (SPEC §8). Bad input exits with code 2 and one line naming the key or file.
 
-stable-metarl train --preset toy1d [--run-dir DIR] [--resume] [key=value ...]
-stable-metarl eval RUN_DIR
+stable-metarl train [--preset toy1d] [--run-dir DIR] [--restart] [key=value ...]   # a new run
+stable-metarl train --run-dir DIR --resume [train.epochs=N ...]   # continue it (RESUMABLE_KEYS may change)
+stable-metarl eval RUN_DIR                                         # evaluate its last checkpoint
+stable-metarl report RUN_DIR|SWEEP_DIR ... [--out DIR]             # figures and report.md
 stable-metarl sweep --preset toy1d --space toy1d_report --sampler tpe --trials 16 --seeds 2 [key=value ...]
 stable-metarl demo            # STABLE and the trivial-group baseline on Toy1D side by side, one per core
 """
@@ -28,18 +30,37 @@ DEMO_AGENTS = {"stable": "declared", "trivial": "trivial"}
 def _train(args) -> int:
     from stable_metarl.algorithms.runner import TrainingDiverged, train
 
-    cfg = None
-    if not args.resume:
-        cfg = apply_overrides(load_preset(args.preset), parse_overrides(args.overrides)).validate()
-    run_dir = Path(args.run_dir or f"runs/{args.preset}-{time.strftime('%Y%m%d-%H%M%S')}")
+    cfg, resume_overrides = None, parse_overrides(args.overrides)
+    if args.resume:
+        if args.preset is not None:
+            raise ConfigError("--resume continues the run's own config: drop --preset")
+        if args.restart:
+            raise ConfigError("--resume and --restart exclude each other")
+    else:
+        preset = args.preset or "toy1d"
+        cfg = apply_overrides(load_preset(preset), resume_overrides).validate()
+    run_dir = Path(args.run_dir or f"runs/{args.preset or 'toy1d'}-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
-        result = train(cfg, run_dir, resume=args.resume, progress=not args.quiet)
+        result = train(
+            cfg,
+            run_dir,
+            resume=args.resume,
+            restart=args.restart,
+            resume_overrides=resume_overrides if args.resume else None,
+            progress=not args.quiet,
+            on_resume=_print_resume_changes,
+        )
     except TrainingDiverged as err:
         print(f"error: {err}", file=sys.stderr)
         return 3
     print(f"run directory: {result.run_dir}")
     print((result.run_dir / "summary.md").read_text())
     return 0
+
+
+def _print_resume_changes(changes: dict) -> None:
+    for key, (old, new) in changes.items():
+        print(f"resume: {key} {old} -> {new}")
 
 
 def _eval(args) -> int:
@@ -137,9 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="stable-metarl", description="Symmetry-aware meta-RL (STABLE)")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("train", help="train an agent")
-    p.add_argument("--preset", default="toy1d")
+    p.add_argument("--preset", help="preset name or YAML path (default: toy1d)")
     p.add_argument("--run-dir")
     p.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
+    p.add_argument("--restart", action="store_true", help="delete the run already in --run-dir and start over")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("overrides", nargs="*", help="key=value config overrides, e.g. sac.hidden=128")
     p.set_defaults(fn=_train)
@@ -177,7 +199,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--resume needs --run-dir")
     try:
         return args.fn(args)
-    except (ConfigError, FileNotFoundError) as err:  # one line naming the key or file
+    except OSError as err:  # a missing file, a read-only directory, a full disk: name the path
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"error: {where}{err.strerror or err}", file=sys.stderr)
+        return 2
+    except ValueError as err:  # ConfigError and the other input checks: one line naming the key or file
         print(f"error: {err}", file=sys.stderr)
         return 2
 

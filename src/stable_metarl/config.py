@@ -234,60 +234,120 @@ class ExperimentConfig:
                 f"{tr.policy_input!r}): a {tr.policy_input} encoding is deterministic, so an "
                 "equivariant agent would stay at the symmetric fixed point; use 'stochastic_first_action'"
             )
-        positive = {
-            "encoder.window": self.encoder.window,
-            "encoder.times_per_episode": self.encoder.times_per_episode,
-            "encoder.hidden": self.encoder.hidden,
-            "encoder.num_channels": self.encoder.num_channels,
-            "encoder.num_clusters": self.encoder.num_clusters,
-            "encoder.latent_dim": self.encoder.latent_dim,
-            "encoder.lr": self.encoder.lr,
-            "encoder.batch_size": self.encoder.batch_size,
-            "encoder.prior_sigma": self.encoder.prior_sigma,
-            "sac.hidden": self.sac.hidden,
-            "sac.layers": self.sac.layers,
-            "sac.lr": self.sac.lr,
-            "sac.batch_size": self.sac.batch_size,
-            "sac.reward_scale": self.sac.reward_scale,
-            "sac.init_alpha": self.sac.init_alpha,
-            "train.epochs": self.train.epochs,
-            "train.tasks_per_epoch": self.train.tasks_per_epoch,
-            "train.eval_interval": self.train.eval_interval,
-            "train.buffer_episodes": self.train.buffer_episodes,
-            "train.grid_resolution": self.train.grid_resolution,
-            "env.num_train_tasks": self.env.num_train_tasks,
-            "env.num_test_tasks": self.env.num_test_tasks,
-            "env.num_ood_tasks": self.env.num_ood_tasks,
-            "pearl.latent_dim": self.pearl.latent_dim,
-            "pearl.hidden": self.pearl.hidden,
-            "pearl.layers": self.pearl.layers,
-            "pearl.lr": self.pearl.lr,
-            "pearl.meta_batch": self.pearl.meta_batch,
-            "pearl.context_size": self.pearl.context_size,
-        }
-        for key, value in positive.items():
-            if not value > 0:
-                raise ConfigError(f"{key}={value!r}: expected a positive number")
-        if not 0.0 < self.sac.gamma < 1.0:
-            raise ConfigError(f"sac.gamma={self.sac.gamma!r}: expected a value in (0, 1)")
-        if not 0.0 < self.sac.tau <= 1.0:
-            raise ConfigError(f"sac.tau={self.sac.tau!r}: expected a value in (0, 1]")
-        if not 0.0 <= self.pearl.posterior_fraction <= 1.0:
-            raise ConfigError(f"pearl.posterior_fraction={self.pearl.posterior_fraction!r}: expected a value in [0, 1]")
-        for key, value in {
-            "pearl.kl_weight": self.pearl.kl_weight,
-            "pearl.exploration_episodes": self.pearl.exploration_episodes,
-            "train.encoder_epochs": self.train.encoder_epochs,
-            "train.initial_recon_steps": self.train.initial_recon_steps,
-            "train.start_range": self.train.start_range,
-            "train.grid_smoothing": self.train.grid_smoothing,
-            "encoder.input_layers": self.encoder.input_layers,
-            "encoder.reward_gradient_scale": self.encoder.reward_gradient_scale,
-            "train.latent_noise": self.train.latent_noise,
-        }.items():
-            if value < 0:
-                raise ConfigError(f"{key}={value!r}: expected a value >= 0")
+        for key, value in flatten(self.to_dict()).items():
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                continue
+            low, high, open_low, open_high = RANGES[key]
+            if value != value or value in (float("inf"), float("-inf")):
+                raise ConfigError(f"{key}={value!r}: expected a finite number")
+            if value < low or value > high or (open_low and value == low) or (open_high and value == high):
+                lo, hi = "(" if open_low else "[", ")" if open_high else "]"
+                raise ConfigError(f"{key}={value!r}: expected a value in {lo}{low:g}, {high:g}{hi}")
+        self._check_cross_fields()
         return self
+
+
+    def _check_cross_fields(self) -> None:
+        """Rules between fields, and between fields and the env they name."""
+        from stable_metarl.envs.registry import env_facts  # the registry: which envs exist, and their shapes
+
+        tr, enc = self.train, self.encoder
+        if tr.buffer_episodes < tr.tasks_per_epoch:
+            raise ConfigError(
+                f"train.buffer_episodes={tr.buffer_episodes}: expected >= train.tasks_per_epoch={tr.tasks_per_epoch} "
+                "(the replay must hold one epoch's episodes)"
+            )
+        facts = env_facts(self.env.name)
+        order = facts.group_order if self.env.group == "declared" else 1
+        if enc.num_clusters % order:
+            raise ConfigError(
+                f"encoder.num_clusters={enc.num_clusters}: expected a multiple of |G|={order}, the order of "
+                f"{self.env.name}'s symmetry group (each orbit of clusters has |G| members)"
+            )
+        if self.env.group == "declared" and order > 1 and enc.latent_dim != facts.parameter_dim:
+            raise ConfigError(
+                f"encoder.latent_dim={enc.latent_dim}: expected {facts.parameter_dim}, the dimension of "
+                f"{self.env.name}'s task parameter (the latent transforms like it)"
+            )
+        if facts.nonstationary and enc.decode in ("episode", "trajectory") and tr.algorithm == "stable":
+            raise ConfigError(
+                f"encoder.decode={enc.decode!r} assumes one task per episode, but env.name={self.env.name!r} "
+                "changes the task inside it: use 'segment', 'window' or 'last'"
+            )
+        if tr.start_range > 0 and not facts.toy:
+            raise ConfigError(
+                f"train.start_range={tr.start_range}: spread starts exist for the toy envs only, "
+                f"not env.name={self.env.name!r}; use 0"
+            )
+        if tr.policy_input == "oracle" and enc.num_channels < facts.num_families:
+            raise ConfigError(
+                f"encoder.num_channels={enc.num_channels}: train.policy_input='oracle' encodes the task family as "
+                f"the channel, and {self.env.name} has {facts.num_families} families"
+            )
+
+
+#: (low, high, low excluded, high excluded) of every numeric field: validate() checks them all
+RANGES: dict[str, tuple[float, float, bool, bool]] = {
+    "env.num_train_tasks": (1, 10**6, False, False),
+    "env.num_test_tasks": (1, 10**5, False, False),
+    "env.num_ood_tasks": (1, 10**5, False, False),
+    "env.horizon": (0, 10**6, False, False),
+    "encoder.window": (1, 4096, False, False),
+    "encoder.times_per_episode": (1, 10**4, False, False),
+    "encoder.hidden": (1, 65536, False, False),
+    "encoder.input_layers": (0, 16, False, False),
+    "encoder.state_input_scale": (0, 1e6, True, False),
+    "encoder.reward_input_scale": (0, 1e6, True, False),
+    "encoder.reward_change_scale": (0, 1e6, False, False),
+    "encoder.reward_gradient_scale": (0, 1e6, False, False),
+    "encoder.num_channels": (1, 64, False, False),
+    "encoder.num_clusters": (1, 1024, False, False),
+    "encoder.latent_dim": (1, 64, False, False),
+    "encoder.decoder_hidden": (1, 65536, False, False),
+    "encoder.lr": (0, 1, True, False),
+    "encoder.batch_size": (1, 10**6, False, False),
+    "encoder.alpha_kl": (0, 1e6, False, False),
+    "encoder.beta_kl": (0, 1e6, False, False),
+    "encoder.prior_sigma": (0, 1e6, True, False),
+    "encoder.prior_range": (0, 1e6, False, False),
+    "encoder.reward_loss_scale": (0, 1e6, True, False),
+    "sac.hidden": (1, 65536, False, False),
+    "sac.layers": (1, 64, False, False),
+    "sac.lr": (0, 1, True, False),
+    "sac.batch_size": (1, 10**6, False, False),
+    "sac.gamma": (0, 1, True, True),
+    "sac.tau": (0, 1, True, False),
+    "sac.reward_scale": (0, 1e6, True, False),
+    "sac.target_entropy_factor": (-100, 100, False, False),
+    "sac.init_alpha": (0, 1e6, True, False),
+    "pearl.latent_dim": (1, 64, False, False),
+    "pearl.hidden": (1, 65536, False, False),
+    "pearl.layers": (1, 64, False, False),
+    "pearl.lr": (0, 1, True, False),
+    "pearl.kl_weight": (0, 1e6, False, False),
+    "pearl.meta_batch": (1, 10**4, False, False),
+    "pearl.context_size": (1, 10**6, False, False),
+    "pearl.posterior_fraction": (0, 1, False, False),
+    "pearl.exploration_episodes": (0, 100, False, False),
+    "train.epochs": (1, 10**7, False, False),
+    "train.tasks_per_epoch": (1, 10**5, False, False),
+    "train.initial_epochs": (0, 10**6, False, False),
+    "train.start_range": (0, 1e6, False, False),
+    "train.recon_steps": (0, 10**7, False, False),
+    "train.initial_recon_steps": (0, 10**7, False, False),
+    "train.encoder_epochs": (0, 10**7, False, False),
+    "train.policy_steps": (0, 10**7, False, False),
+    "train.oracle_scale": (0, 1e6, True, False),
+    "train.latent_noise": (0, 1e3, False, False),
+    "train.grid_resolution": (1, 1024, False, False),
+    "train.grid_range": (0, 1e6, True, False),
+    "train.grid_smoothing": (0, 1e3, False, False),
+    "train.buffer_episodes": (1, 10**7, False, False),
+    "train.eval_interval": (1, 10**6, False, False),
+    "train.checkpoint_interval": (1, 10**6, False, False),
+    "train.seed": (0, 2**32 - 1, False, False),
+    "train.threads": (0, 1024, False, False),
+}
 
 
 def _coerce(key: str, value: Any, typ: type) -> Any:

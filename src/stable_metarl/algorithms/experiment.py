@@ -60,7 +60,6 @@ class ExperimentBase:
             torch.set_num_threads(tr.threads)
         torch.manual_seed(tr.seed)
         self.env = make_env(cfg.env.name, **cfg.env.make_kwargs())
-        self.check_env(self.env)
         self.agent = self.build_agent()
         self.rng = np.random.default_rng(tr.seed)
         self.train_tasks, self.eval_tasks = task_pools(cfg, self.env)
@@ -80,9 +79,6 @@ class ExperimentBase:
 
     def build_agent(self):
         raise NotImplementedError
-
-    def check_env(self, env) -> None:
-        """Refuse a config that cannot run on this env (raise ConfigError)."""
 
     # ------------------------------------------------------------------ the epoch's bookkeeping
     def pick_tasks(self) -> np.ndarray:

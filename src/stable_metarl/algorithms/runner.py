@@ -12,13 +12,23 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import torch
 import yaml
 
 from stable_metarl.algorithms.checkpoint import load_checkpoint, save_checkpoint
 from stable_metarl.algorithms.experiment import Experiment
 from stable_metarl.algorithms.pearl import PearlExperiment
+from stable_metarl.algorithms.run_dir import (
+    RESUMABLE_KEYS,
+    RunDirError,
+    RunLock,
+    clear_run,
+    holds_a_run,
+    prepare_run_dir,
+    remove_temporaries,
+)
 from stable_metarl.algorithms.stable import StableExperiment
-from stable_metarl.config import ExperimentConfig, load_run_config
+from stable_metarl.config import ExperimentConfig, apply_overrides, flatten, load_run_config
 from stable_metarl.eval.metrics import stability, time_to_threshold
 from stable_metarl.sac.trainer import NonFiniteLossError
 from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
@@ -104,31 +114,65 @@ class TrainingRun:
     its checkpoint and the metrics written after it are dropped.
     """
 
-    def __init__(self, cfg: ExperimentConfig | None, run_dir: str | Path, *, resume: bool = False) -> None:
+    def __init__(
+        self,
+        cfg: ExperimentConfig | None,
+        run_dir: str | Path,
+        *,
+        resume: bool = False,
+        restart: bool = False,
+        resume_overrides: dict | None = None,
+    ) -> None:
         self.run_dir = Path(run_dir)
         self.ckpt = self.run_dir / "checkpoints" / "last.pt"
+        prepare_run_dir(self.run_dir)
+        self.lock = RunLock(self.run_dir).acquire()
+        try:
+            self._open(cfg, resume=resume, restart=restart, resume_overrides=resume_overrides or {})
+        except BaseException:
+            self.lock.release()
+            raise
+        self.writer = _tensorboard(self.run_dir)
+        self.start = time.perf_counter()
+
+    def _open(self, cfg, *, resume: bool, restart: bool, resume_overrides: dict) -> None:
+        remove_temporaries(self.run_dir)  # left by writes a kill interrupted
+        self.resume_changes: dict = {}
         if resume:
             if not self.ckpt.exists():
-                raise FileNotFoundError(f"--resume: no checkpoint at {self.ckpt}")
-            cfg = load_run_config(self.run_dir)
-        assert cfg is not None, "a new run needs a config"
+                raise RunDirError(f"--resume: no checkpoint at {self.ckpt}; train without --resume to start the run")
+            cfg, self.resume_changes = resumed_config(load_run_config(self.run_dir), resume_overrides)
+        elif cfg is None:
+            raise ValueError("a new run needs a config")
+        elif holds_a_run(self.run_dir):
+            if not restart:
+                raise RunDirError(
+                    f"{self.run_dir} already holds a run: continue it with --resume, or start it over with --restart"
+                )
+            clear_run(self.run_dir)
         self.cfg = cfg
         self.exp = make_experiment(cfg)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
         self.metrics_path = self.run_dir / "metrics.jsonl"
         self.metrics: list[dict] = []
         self.wall_before = 0.0
+        self.saved_epoch: int | None = None  # the epoch of the checkpoint on disk
         if resume:
             state = load_checkpoint(self.ckpt)
             self.exp.load_state_dict(state)
+            self.saved_epoch = self.exp.epoch
             self.wall_before = float(state.get("wall_clock_s", 0.0))
             self.metrics = _read_metrics(self.metrics_path, self.exp.epoch)  # drop epochs after the checkpoint
             atomic_write_text(self.metrics_path, "".join(strict_dumps(m) + "\n" for m in self.metrics))
+            if self.resume_changes:
+                atomic_write_text(self.run_dir / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
         else:
             atomic_write_text(self.run_dir / "config.yaml", yaml.safe_dump(cfg.to_dict(), sort_keys=False))
             atomic_write_text(self.metrics_path, "")
-        self.writer = _tensorboard(self.run_dir)
-        self.start = time.perf_counter()
+
+    def _last_good(self) -> str:
+        if self.saved_epoch is None:
+            return "no checkpoint was written yet"
+        return f"the last good checkpoint (epoch {self.saved_epoch}) is kept at {self.ckpt}"
 
     @property
     def done(self) -> bool:
@@ -140,10 +184,7 @@ class TrainingRun:
         try:
             record = exp.run_epoch()
         except NonFiniteLossError as err:
-            raise TrainingDiverged(
-                f"training diverged: {err} in epoch {exp.epoch + 1}; the last good checkpoint "
-                f"(epoch {exp.epoch}) is kept at {self.ckpt}"
-            ) from err
+            raise TrainingDiverged(f"training diverged: {err} in epoch {exp.epoch + 1}; {self._last_good()}") from err
         # cumulative, resumed runs included: what time-to-threshold reads
         record["wall_clock_s"] = self.wall_before + time.perf_counter() - self.start
         self.metrics.append(record)
@@ -155,14 +196,22 @@ class TrainingRun:
                     self.writer.add_scalar(k, v, record["epoch"])
         if exp.epoch % self.cfg.train.checkpoint_interval == 0 or self.done:
             state = exp.state_dict()
+            bad = nonfinite_entries(state)
+            if bad:  # never overwrite a good checkpoint with broken weights
+                raise TrainingDiverged(
+                    f"training diverged: non-finite values in {len(bad)} tensors of the state after epoch "
+                    f"{exp.epoch} (first: {bad[0]}); {self._last_good()}"
+                )
             state["wall_clock_s"] = self.wall_before + time.perf_counter() - self.start
             save_checkpoint(self.ckpt, state)
+            self.saved_epoch = exp.epoch
         return record
 
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
             self.writer = None
+        self.lock.release()
 
     def finish(self) -> TrainResult:
         """Write summary.json / summary.md of the epochs run so far."""
@@ -178,11 +227,17 @@ def train(
     run_dir: str | Path,
     *,
     resume: bool = False,
+    restart: bool = False,
+    resume_overrides: dict | None = None,
     progress: bool = True,
     stop_after_epochs: int | None = None,
+    on_resume=None,
 ) -> TrainResult:
-    """Train (or continue with ``resume``) in ``run_dir``. ``stop_after_epochs`` ends early, as a kill would."""
-    run = TrainingRun(cfg, run_dir, resume=resume)
+    """Train in ``run_dir``: a new run, ``resume`` the one there (with ``resume_overrides`` of
+    RESUMABLE_KEYS), or ``restart`` it from scratch. ``stop_after_epochs`` ends early, as a kill would."""
+    run = TrainingRun(cfg, run_dir, resume=resume, restart=restart, resume_overrides=resume_overrides)
+    if on_resume is not None and run.resume_changes:
+        on_resume(run.resume_changes)  # the CLI shows what --resume changed
     bar = _progress(run.cfg.train.epochs, run.exp.epoch, progress)
     try:
         while not run.done:
@@ -198,6 +253,31 @@ def train(
             bar.close()
         run.close()
     return run.finish()
+
+
+def resumed_config(cfg: ExperimentConfig, overrides: dict) -> tuple[ExperimentConfig, dict]:
+    """The saved config with the overrides ``--resume`` allows; returns it and {key: (old, new)}."""
+    refused = sorted(set(overrides) - set(RESUMABLE_KEYS))
+    if refused:
+        raise RunDirError(
+            f"--resume: {refused[0]} cannot change in a continued run (it may change: {', '.join(RESUMABLE_KEYS)}); "
+            "start a new run for other settings"
+        )
+    before = flatten(cfg.to_dict())
+    cfg = apply_overrides(cfg, overrides).validate()
+    after = flatten(cfg.to_dict())
+    return cfg, {k: (before[k], after[k]) for k in overrides if before[k] != after[k]}
+
+
+def nonfinite_entries(state, prefix: str = "") -> list[str]:
+    """Names of the floating-point tensors in a (nested) state dict holding NaN or inf."""
+    if isinstance(state, torch.Tensor):
+        return [prefix] if state.is_floating_point() and not bool(torch.isfinite(state).all()) else []
+    if isinstance(state, dict):
+        return [n for k, v in state.items() for n in nonfinite_entries(v, f"{prefix}.{k}" if prefix else str(k))]
+    if isinstance(state, list | tuple):
+        return [n for i, v in enumerate(state) for n in nonfinite_entries(v, f"{prefix}[{i}]")]
+    return []
 
 
 def make_experiment(cfg: ExperimentConfig) -> Experiment:

@@ -20,9 +20,6 @@ from stable_metarl.algorithms.agent import StableAgent
 from stable_metarl.algorithms.elbo_trainer import ElboTrainer
 from stable_metarl.algorithms.experiment import EpochTimer, ExperimentBase
 from stable_metarl.collection import Rollout, rollout
-from stable_metarl.config import ConfigError
-from stable_metarl.envs.batched import BatchedToyEnv
-from stable_metarl.envs.nonstationary import NonStationaryEnv
 from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.sac import SACBatch
 
@@ -32,19 +29,6 @@ class StableExperiment(ExperimentBase):
         agent = StableAgent(self.cfg, self.env.symmetry)
         self.elbo = ElboTrainer(agent, self.cfg.encoder)
         return agent
-
-    def check_env(self, env) -> None:
-        cfg = self.cfg
-        if isinstance(env, NonStationaryEnv) and cfg.encoder.decode in ("episode", "trajectory"):
-            raise ConfigError(
-                f"encoder.decode={cfg.encoder.decode!r} assumes one task per episode, but env.name="
-                f"{cfg.env.name!r} changes the task inside it: use 'segment', 'window' or 'last'"
-            )
-        if cfg.train.start_range > 0 and not isinstance(env.batched(1), BatchedToyEnv):
-            raise ConfigError(
-                f"train.start_range={cfg.train.start_range}: spread starts exist for the toy envs only, "
-                f"not env.name={cfg.env.name!r}; use 0"
-            )
 
     # ------------------------------------------------------------------ one epoch
     def run_epoch(self) -> dict:

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import difflib
+import functools
+from dataclasses import dataclass
+
 import gymnasium as gym
 
 from stable_metarl.envs.nonstationary import NonStationaryEnv
-from stable_metarl.envs.toy import Toy1D, Toy1DMulti, Toy1DVelocity, Toy2D
+from stable_metarl.envs.toy import Toy1D, Toy1DMulti, Toy1DVelocity, Toy2D, ToyMetaEnv
 
 
 def _toy1d_nonstationary(horizon: int = 600, **kwargs):
@@ -49,4 +53,42 @@ def make_env(name: str, **kwargs):
     for short, (gid, factory) in _FACTORIES.items():
         if name in (short, gid):
             return factory(**kwargs)
-    raise ValueError(f"env={name!r}: unknown environment; expected one of {sorted(_FACTORIES)}")
+    raise ValueError(unknown_env_message(name))
+
+
+def unknown_env_message(name) -> str:
+    known = sorted(_FACTORIES)
+    close = difflib.get_close_matches(str(name).lower(), known, n=1, cutoff=0.6)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"env.name={name!r}: unknown environment{hint} Expected one of {known}"
+
+
+@dataclass(frozen=True)
+class EnvFacts:
+    """What config validation needs to know of an env, without training on it."""
+
+    group_order: int
+    parameter_dim: int
+    num_families: int
+    nonstationary: bool
+    toy: bool
+
+
+@functools.cache
+def env_facts(name: str) -> EnvFacts:
+    """EnvFacts of a registered env; ValueError (with a near miss) for an unknown name."""
+    if not isinstance(name, str) or not any(name in (s, g) for s, (g, _) in _FACTORIES.items()):
+        raise ValueError(unknown_env_message(name))
+    env = make_env(name)
+    try:
+        sym = env.symmetry
+        base = getattr(env, "base", env)
+        return EnvFacts(
+            group_order=int(sym.group.order),
+            parameter_dim=int(sym.parameter_rep.dim),
+            num_families=len(getattr(base, "families", ()) or getattr(base, "family_names", ()) or (0,)),
+            nonstationary=isinstance(env, NonStationaryEnv),
+            toy=isinstance(base, ToyMetaEnv),
+        )
+    finally:
+        env.close()
