@@ -123,6 +123,7 @@ def _demo(args) -> int:
     core), then print both agents' scores on the training side and on the mirrored goals, and
     write one report with both agents' trajectories."""
     root = Path(args.run_dir or "runs/demo")
+    apply_overrides(load_preset("toy1d"), parse_overrides(args.overrides)).validate()  # refuse bad input up front
     procs = {}
     for name, group in DEMO_AGENTS.items():
         run_dir = root / name
@@ -154,9 +155,16 @@ def _demo(args) -> int:
     return _report(args)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage mistakes in one line, like every other bad input (exit code 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog}: {message} (see --help)\n")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="stable-metarl", description="Symmetry-aware meta-RL (STABLE)")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="stable-metarl", description="Symmetry-aware meta-RL (STABLE)")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p = sub.add_parser("train", help="train an agent")
     p.add_argument("--preset", help="preset name or YAML path (default: toy1d)")
     p.add_argument("--run-dir")

@@ -410,6 +410,22 @@ def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def read_yaml(path: str | Path, what: str):
+    """The YAML document at ``path``; ConfigError naming the file (and line) if it is missing or malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{what} {path}: no such file")
+    try:
+        return yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f", line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or type(err).__name__
+        raise ConfigError(f"{what} {path}{where}: malformed YAML ({problem})") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{what} {path}: not a text file") from None
+
+
 def load_preset(name_or_path: str) -> ExperimentConfig:
     path = Path(name_or_path)
     if not path.suffix:
@@ -417,7 +433,7 @@ def load_preset(name_or_path: str) -> ExperimentConfig:
     if not path.exists():
         known = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
         raise ConfigError(f"preset {name_or_path!r} not found: expected a YAML path or one of {known}")
-    data = yaml.safe_load(path.read_text()) or {}
+    data = read_yaml(path, "preset") or {}
     if not isinstance(data, dict):
         raise ConfigError(f"preset {path}: expected a mapping of sections")
     return apply_overrides(ExperimentConfig(), flatten(data))
@@ -441,7 +457,10 @@ def config_from_dict(data: dict) -> ExperimentConfig:
 
 def load_run_config(run_dir: str | Path) -> ExperimentConfig:
     """The config a run directory was trained with (its config.yaml)."""
-    return config_from_dict(yaml.safe_load((Path(run_dir) / "config.yaml").read_text()))
+    data = read_yaml(Path(run_dir) / "config.yaml", "run config")
+    if not isinstance(data, dict):
+        raise ConfigError(f"run config {Path(run_dir) / 'config.yaml'}: expected a mapping of sections")
+    return config_from_dict(data)
 
 
 def parse_overrides(items: list[str]) -> dict[str, str]:
@@ -450,5 +469,8 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
         if "=" not in item:
             raise ConfigError(f"override {item!r}: expected key=value")
         k, v = item.split("=", 1)
-        out[k.strip()] = yaml.safe_load(v) if v.strip() else v
+        try:
+            out[k.strip()] = yaml.safe_load(v) if v.strip() else v
+        except yaml.YAMLError:
+            raise ConfigError(f"override {item!r}: the value is not a valid YAML scalar") from None
     return out

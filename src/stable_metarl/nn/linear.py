@@ -50,6 +50,8 @@ class EquivariantWeight(nn.Module):
     ) -> None:
         super().__init__()
         check_same_group(rho_in, rho_out, "EquivariantWeight")
+        if ensemble is not None and (isinstance(ensemble, bool) or not isinstance(ensemble, int) or ensemble < 1):
+            raise ValueError(f"ensemble={ensemble!r}: expected an integer >= 1, or None for a single layer")
         self.rho_in, self.rho_out = rho_in, rho_out
         self.ensemble = ensemble
         lead = () if ensemble is None else (ensemble,)
@@ -302,6 +304,16 @@ class EquivariantLinear(nn.Module):
         self.weight_source = EquivariantWeight(rho_in, rho_out, bias=bias, ensemble=ensemble)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[-1:] != (self.rho_in.dim,):
+            raise ValueError(
+                f"EquivariantLinear: input of shape {tuple(x.shape)}, expected (..., {self.rho_in.dim}) "
+                f"for the input representation {self.rho_in.name!r}"
+            )
+        if self.ensemble is not None and (x.dim() < 2 or x.shape[0] != self.ensemble):
+            raise ValueError(
+                f"EquivariantLinear: input of shape {tuple(x.shape)}, expected ({self.ensemble}, ..., "
+                f"{self.rho_in.dim}) for an ensemble of {self.ensemble}"
+            )
         w, b = self.weight_source()
         if self.ensemble is None:
             return F.linear(x, w, b)

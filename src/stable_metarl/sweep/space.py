@@ -21,9 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides, flatten
+from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides, flatten, read_yaml
 
 KINDS = ("categorical", "int", "float", "logfloat")
 SPACE_DIR = Path(__file__).parent / "spaces"
@@ -149,7 +148,7 @@ def load_space(path: str | Path, base: ExperimentConfig | None = None) -> list[P
     path = Path(path)
     if not path.exists():
         raise ConfigError(f"search space file {str(path)!r} not found")
-    data = yaml.safe_load(path.read_text())
+    data = read_yaml(path, "search space")
     if not isinstance(data, dict) or not data:
         raise ConfigError(f"search space {path}: expected a non-empty mapping of config keys to distributions")
     params = [parse_param(str(k), v) for k, v in data.items()]

@@ -85,8 +85,21 @@ def make_storage(spec: SweepSpec):
         if "heartbeat_stale_trial_callback" in inspect.signature(optuna.storages.RDBStorage).parameters
         else "failed_trial_callback"
     )
+    from sqlalchemy.engine import make_url
+
+    try:
+        make_url(spec.storage)
+    except Exception:
+        raise ConfigError(
+            f"--storage {spec.storage!r}: not a database URL (expected e.g. postgresql+psycopg://user@host/db, "
+            "sqlite:///FILE or journal:PATH)"
+        ) from None
     retry = optuna.storages.RetryFailedTrialCallback(max_retry=2)
-    return optuna.storages.RDBStorage(spec.storage, heartbeat_interval=30, grace_period=120, **{hook: retry})
+    try:
+        return optuna.storages.RDBStorage(spec.storage, heartbeat_interval=30, grace_period=120, **{hook: retry})
+    except Exception as err:  # unknown driver, unreachable server, bad credentials
+        first = (str(err).strip().splitlines() or [""])[0][:200]
+        raise ConfigError(f"--storage {spec.storage!r}: cannot open it ({type(err).__name__}: {first})") from None
 
 
 def make_sampler(spec: SweepSpec, n_existing: int, worker: int = 0):

@@ -40,8 +40,15 @@ class FiniteGroup:
             for i, g in enumerate(gens):
                 if g.shape != (dim, dim):
                     raise ValueError(f"group {name!r}: generator {i} has shape {g.shape}, expected ({dim}, {dim})")
-                if abs(np.linalg.det(g)) < 1e-12:
-                    raise ValueError(f"group {name!r}: generator {i} is not invertible")
+                if not np.isfinite(g).all():
+                    raise ValueError(f"group {name!r}: generator {i} has non-finite entries")
+                det = abs(np.linalg.det(g))
+                if det < 1e-12:
+                    raise ValueError(f"group {name!r}: generator {i} is singular (det 0)")
+                if abs(det - 1.0) > 1e-6:  # det of an element of finite order is a root of unity
+                    raise ValueError(
+                        f"group {name!r}: generator {i} has |det| = {det:.6g}; an element of a finite group has |det| 1"
+                    )
         else:
             dim = 1
         self.name = name
@@ -79,7 +86,13 @@ class FiniteGroup:
         self.cayley = np.empty((n, n), dtype=np.int64)
         for a in range(n):
             for b in range(n):
-                self.cayley[a, b] = index[matrix_key(elements[a] @ elements[b])]
+                key = matrix_key(elements[a] @ elements[b])
+                if key not in index:  # the closure stopped at matrices that only nearly agree
+                    raise ValueError(
+                        f"group {name!r}: the generators nearly close but their products drift (a rotation by an "
+                        "angle close to, but not exactly, 2*pi/n?); give exact generators"
+                    )
+                self.cayley[a, b] = index[key]
         self.inverse = np.array([int(np.nonzero(self.cayley[a] == 0)[0][0]) for a in range(n)])
         # Group identity key: the generating set up to float noise (two groups built from the
         # same generators are the same group, element order included).

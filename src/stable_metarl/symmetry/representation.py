@@ -65,6 +65,8 @@ class Representation:
                 raise ValueError(
                     f"representation {name!r}: generator matrix {i} has shape {g.shape}, expected ({dim}, {dim})"
                 )
+            if not np.isfinite(g).all():
+                raise ValueError(f"representation {name!r}: generator matrix {i} has non-finite entries")
         mats = np.empty((group.order, dim, dim))
         for e, word in enumerate(group.words):
             m = np.eye(dim)
