@@ -23,14 +23,12 @@ class ConfigError(ValueError):
 
 @dataclass
 class EnvConfig:
-    name: str = "toy1d"  #: short env name (see stable_metarl.envs.ENV_IDS)
-    group: str = "declared"  #: "declared" (the env's symmetry) or "trivial" (non-equivariant baseline)
+    name: str = "toy1d"  #: short env name (stable_metarl.envs.ENV_IDS)
+    group: str = "declared"  #: "declared" (the env's symmetry) or "trivial" (the non-equivariant baseline)
     num_train_tasks: int = 80  #: size of the fixed pool of training tasks
     num_test_tasks: int = 20  #: in-distribution evaluation tasks
     num_ood_tasks: int = 20  #: out-of-distribution (mirrored) evaluation tasks
-    #: steps per episode (0: the env's own, 200 for the toy and MuJoCo tasks, 600 for the
-    #: non-stationary Toy1D, which keeps three goals per episode at any horizon)
-    horizon: int = 0
+    horizon: int = 0  #: steps per episode; 0: the env's own (200; 600 with three goals for non-stationary Toy1D)
 
     def make_kwargs(self) -> dict:
         """What ``make_env`` gets besides the name."""
@@ -39,51 +37,29 @@ class EnvConfig:
 
 @dataclass
 class EncoderConfig:
-    #: "episode": the GRU reads the whole episode so far (the report's §3.1); "window": the last
-    #: T transitions (the reference code)
-    context: str = "episode"
-    window: int = 8  #: T for context="window"; also the span decode="window" reconstructs (reference: 8)
-    #: context="episode": ELBO samples per sampled episode (one GRU pass serves them all)
-    times_per_episode: int = 16
+    context: str = "episode"  #: "episode": the GRU reads the episode so far (report §3.1); "window": the last T steps
+    window: int = 8  #: T for context="window", and the number of steps the decoders reconstruct
+    times_per_episode: int = 16  #: context="episode": ELBO samples per sampled episode (one GRU pass each)
     hidden: int = 64  #: GRU hidden units (rounded to copies of the regular representation)
-    #: equivariant ReLU layers (``hidden`` wide) applied to each transition before the GRU; 0: none
-    input_layers: int = 0
+    input_layers: int = 0  #: equivariant ReLU layers applied to each transition before the GRU
     state_input_scale: float = 0.1  #: states are multiplied by this before the GRU
     reward_input_scale: float = 0.1  #: rewards are multiplied by this before the GRU
-    #: the reward change r_t - r_{t-1} (an input of the GRU) is multiplied by this; 0 removes it
-    reward_change_scale: float = 5.0
-    #: the step's displacement times its reward change, (s' - s)(r - r_prev), an extra GRU input
-    #: multiplied by this (0: none): a reward-gradient estimate that shows the goal's side
-    reward_gradient_scale: float = 25.0
+    reward_change_scale: float = 5.0  #: scale of the reward change r - r_prev as a GRU input (0: none)
+    reward_gradient_scale: float = 25.0  #: scale of (s' - s)(r - r_prev), a reward-gradient GRU input (0: none)
     num_channels: int = 1  #: C, qualitatively distinct task families
-    num_clusters: int = 4  #: K, mixture components per channel (multiple of |G|)
-    latent_dim: int = 1  #: n, dimension of z
-    #: orbit-tied mixture components: z of cluster h_l is J_{h_l} times one invariant mean per orbit,
-    #: so the side (rotation) of the task is inferred by the cluster probabilities alone
-    tie_orbits: bool = False
+    num_clusters: int = 4  #: K, mixture components per channel (a multiple of |G|)
+    latent_dim: int = 1  #: n, dimension of z (the task parameter's)
+    tie_orbits: bool = False  #: experimental: one mean per orbit, J-transformed per cluster (did not help)
     decoder_hidden: int = 64  #: width of the state and reward decoders
-    #: the decoders see states and predict states and rewards in the input-scaled units too
-    scale_decoder: bool = False
-    #: which transitions the decoders reconstruct: "last" | "window" | "episode" (random steps of the
-    #: episode so far; for stationary tasks it keeps the early, informative steps in the ELBO) |
-    #: "trajectory" (random steps of the whole episode, future included, as in VariBAD: the belief
-    #: at step t must already predict where the rewards will be, which is what makes an
-    #: equivariant encoder commit to the goal's side early; stationary tasks only) |
-    #: "segment" (the same, within the stretch of the episode where step t's task was active: the
-    #: non-stationary form of "trajectory"; training uses when the schedule switched, never which
-    #: task it switched to, and the agent never sees it)
+    scale_decoder: bool = False  #: the decoders work in the input-scaled units too
+    #: steps the decoders reconstruct: "last" | "window" | "episode" (so far) | "trajectory" (any, future
+    #: included) | "segment" (any, while the same task was active: non-stationary envs)
     decode: str = "trajectory"
-    #: how the mixture is fitted: "elbo" (sum_k q(k) loss_k), "marginal" (-log sum_k q(k)
-    #: exp(-loss_k) over the decoded transitions), "both" (their sum) or "em" (responsibility-
-    #: weighted losses, logits trained toward the responsibilities: a confident wrong cluster is
-    #: still corrected; what made Toy1D's equivariant encoder learn the goal's side)
+    #: mixture fit: "em" (responsibility-weighted; corrects a confident wrong side) | "elbo" | "marginal" | "both"
     objective: str = "em"
-    #: the reward decoder predicts sign(r) log(1 + |r|) (DreamerV3's symlog). On Toy1D-multi the
-    #: goal family's rewards (up to ~25) otherwise dominate the reconstruction, and the mixture
-    #: spends its task channels splitting goals by distance instead of separating the families
-    symlog_rewards: bool = False
+    symlog_rewards: bool = False  #: the reward decoder predicts sign(r) log(1 + |r|)
     lr: float = 3e-3  #: encoder/decoder learning rate (one of the report's key parameters)
-    batch_size: int = 256  #: windows per ELBO step
+    batch_size: int = 256  #: contexts per ELBO step
     alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)
     beta_kl: float = 1e-3  #: weight of KL(q(c,k|tau) || Uniform) (CEMRL: 1e-3)
     prior_sigma: float = 1.0  #: std of the fixed prior components (a key parameter of the report)
@@ -98,20 +74,14 @@ class SACConfig:
     layers: int = 2  #: hidden layers of policy and critics
     lr: float = 3e-4  #: learning rate of policy, critics and temperature
     batch_size: int = 256  #: transitions per update
-    gamma: float = 0.9  #: discount (dense toy rewards make the greedy step optimal; MuJoCo presets use 0.99)
+    gamma: float = 0.9  #: discount (the dense toy rewards make the greedy step optimal; MuJoCo presets: 0.99)
     tau: float = 0.005  #: Polyak factor of the target critics
     reward_scale: float = 0.1  #: rewards are multiplied by this inside the critic target
-    #: the critic learns returns of sign(r) log(1 + |r|). Monotone per step: where one policy
-    #: maximises every step's reward (full speed toward the target, on the toy envs) it stays the
-    #: best, but tasks with 10x smaller rewards (Toy1D-multi's velocity family) weigh more in the
-    #: fit. Tried there, it did not help that family (benchmarks/archive/suite_pilots/README.md)
-    symlog_rewards: bool = False
+    symlog_rewards: bool = False  #: experimental: the critic learns symlog returns (did not help Toy1D-multi)
     target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
     init_alpha: float = 0.1  #: initial temperature
     learn_alpha: bool = True  #: tune the temperature toward the target entropy
-    #: False: plain policy and critics even with env.group=declared (the ablation "equivariant
-    #: encoder, plain policy"); the encoder, prior and decoders stay equivariant
-    equivariant: bool = True
+    equivariant: bool = True  #: False: plain policy and critics on the equivariant encoder (an ablation)
 
 
 @dataclass
@@ -122,17 +92,10 @@ class PearlConfig:
     hidden: int = 200  #: units per hidden layer of the per-transition encoder (reference: 200)
     layers: int = 3  #: hidden layers of the encoder (reference: 3)
     lr: float = 3e-4  #: encoder learning rate (reference: 3e-4)
-    #: weight of the KL to N(0, I), summed over the meta-batch. The reference's 0.1 goes with its
-    #: rewards scaled by 5; this SAC scales them by 0.1, and at 0.1 the KL outweighs the critic loss
-    #: that trains the encoder 7-11x (benchmarks/probes/pearl_probe.py). Toy1D pilots, seeds 0 and 1
-    #: (benchmarks/archive/suite_pilots/README.md): 0.001 and 0.004 score alike, 0.016 a little
-    #: lower and 0.1 far lower; 0.004 is the largest weight as good as the best
-    kl_weight: float = 0.004
+    kl_weight: float = 0.004  #: weight of the KL to N(0, I) (reference 0.1 goes with 50x larger rewards)
     meta_batch: int = 16  #: tasks per SAC update, each with its own posterior (reference: 16)
     context_size: int = 64  #: transitions of a task that form its posterior in training
-    #: share of collected episodes that act with z from the posterior of the task's stored data
-    #: (the rest sample z from the prior, PEARL's exploration data)
-    posterior_fraction: float = 0.5
+    posterior_fraction: float = 0.5  #: share of episodes acting on a posterior sample (the rest: the prior)
     exploration_episodes: int = 2  #: PEARL's own evaluation: episodes before the scored one (reference: 2)
 
 
@@ -141,59 +104,28 @@ class TrainConfig:
     algorithm: str = "stable"  #: "stable" (STABLE, or TIGR-style with env.group=trivial) or "pearl"
     epochs: int = 24  #: training epochs
     tasks_per_epoch: int = 20  #: tasks collected per epoch, one episode each, stepped together
-    initial_epochs: int = 3  #: epochs collected before the first update
-    #: actions of those epochs: "policy" (the untrained agent) or "persistent" (one uniformly random
-    #: action held for each whole episode: data that travel far, from which the encoder can learn
-    #: which side the task is on before the policy knows how to move)
-    warmup_actions: str = "persistent"
-    #: training episodes of toy envs start at x0 ~ U[-r, r]^d (evaluation always starts at 0):
-    #: the policy then also learns states on the far side of the origin from the goal, where a
-    #: wrong first guess leaves it (the reference's non-equivariant toy config starts in [-1, 1])
-    start_range: float = 0.0
+    initial_epochs: int = 3  #: warm-up epochs collected before the first update
+    warmup_actions: str = "persistent"  #: warm-up actions: "persistent" (one random action held per episode) | "policy"
+    start_range: float = 0.0  #: experimental: toy training episodes start at x0 ~ U[-r, r]^d
     recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
-    #: extra ELBO steps on the warm-up data before the first SAC update (encoder pretraining):
-    #: SAC then starts on a latent code that already means something and moves less afterwards
-    initial_recon_steps: int = 600
-    #: epochs with ELBO training; later the encoder is frozen (0: never). Every ELBO epoch moves
-    #: the latent code the policy and critics read (relabeling), so SAC chases a moving input;
-    #: freezing stops that and saves the ELBO time (10 continued Toy1D epochs: no clear effect)
-    encoder_epochs: int = 0
+    initial_recon_steps: int = 600  #: extra ELBO steps on the warm-up data before the first SAC update
+    encoder_epochs: int = 0  #: experimental: freeze the encoder after this many epochs (0: never)
     policy_steps: int = 1024  #: SAC updates per epoch
-    #: the encodings SAC reads: "buffer" (re-encode the whole buffer after the ELBO steps, CEMRL),
-    #: "batch" (encode each SAC batch on the fly, TIGR) or "none" (keep the ones computed while
-    #: collecting, by the encoder of that epoch). The encoder does not change during the SAC steps,
-    #: so "batch" computes the encodings "buffer" stores, up to float rounding (the GRU runs at
-    #: other batch sizes), at ~5x the wall clock on Toy1D (tests/test_training.py); "none" is the
-    #: ablation that shows what relabeling buys
-    relabel: str = "buffer"
-    #: task representation for the policy: "sample" | "belief" | "grid", or "oracle" (the true task
-    #: parameter and family: the upper bound task inference can approach, and a pipeline check)
-    policy_input: str = "sample"
-    #: policy_input="sample": also give the policy the sampled component's probability and log-std,
-    #: so it can tell a prior draw (episode start) from a sharp posterior. Without it, Toy1D's
-    #: equivariant agent stalls near x = 0 on small goals (benchmarks/archive/toy1d_v1*)
-    sample_confidence: bool = True
-    #: policy_input="sample": the sample goes into its channel's own copy of the latent space, so
-    #: the policy cannot read one family's z as another's (a Toy1D-multi run read target
-    #: velocities as goals: benchmarks/probes/family_probe.py). Tried there, it made both families worse
-    #: (benchmarks/archive/suite_pilots/README.md)
-    channel_slots: bool = False
-    oracle_scale: float = 0.2  #: policy_input="oracle": the task parameter is multiplied by this
-    #: policy_input="sample": z = mean + latent_noise * std * eps of the sampled component (1: a
-    #: posterior sample; 0: its mean; the component itself is always sampled)
-    latent_noise: float = 1.0
-    grid_resolution: int = 16  #: points per latent axis for policy_input="grid"
-    grid_range: float = 6.0  #: the grid spans [-grid_range, grid_range] per axis
-    #: policy_input="grid": std, in grid spacings, of the Gaussian each mixture component is
-    #: smoothed with before it is rasterised (0: the raw density, as the reference code; its sharp
-    #: posteriors then rasterise to one bin, which is what made the Toy1D grid ablation fail)
-    grid_smoothing: float = 1.0
+    relabel: str = "buffer"  #: SAC's encodings: "buffer" (re-encoded, CEMRL) | "batch" (on the fly, TIGR) | "none"
+    policy_input: str = "sample"  #: what the policy sees: "sample" | "belief" | "grid" | "oracle" (the true task)
+    sample_confidence: bool = True  #: "sample": also the sampled component's probability and log-std
+    channel_slots: bool = False  #: experimental: "sample" puts z in its channel's own slot (did not help)
+    oracle_scale: float = 0.2  #: "oracle": the task parameter is multiplied by this
+    latent_noise: float = 1.0  #: "sample": z = mean + latent_noise * std * eps of the sampled component
+    grid_resolution: int = 16  #: "grid": points per latent axis
+    grid_range: float = 6.0  #: "grid": the grid spans [-grid_range, grid_range] per axis
+    grid_smoothing: float = 1.0  #: "grid": std, in grid spacings, each component is smoothed with
     symmetry_breaking: str = "latent_sample"  #: "latent_sample" | "stochastic_first_action" | "none"
     buffer_episodes: int = 2000  #: replay capacity in episodes
     eval_interval: int = 2  #: evaluate every this many epochs (a key parameter of the report)
     checkpoint_interval: int = 1  #: write a checkpoint every this many epochs
     seed: int = 0  #: seeds torch, NumPy and task sampling
-    device: str = "cpu"  #: "cpu" or "cuda"
+    device: str = "cpu"  #: "cpu"; GPU training is not built yet, so "cuda" is refused
     threads: int = 0  #: torch intra-op threads (0: leave torch's default)
 
 
@@ -222,7 +154,7 @@ class ExperimentConfig:
                 self.train.symmetry_breaking,
                 ("latent_sample", "stochastic_first_action", "none"),
             ),
-            "train.device": (self.train.device.split(":")[0], ("cpu", "cuda")),
+            "train.device": (self.train.device, ("cpu",)),
         }
         for key, (value, allowed) in choices.items():
             if value not in allowed:
