@@ -44,3 +44,32 @@ def test_atomic_writes_get_the_mode_a_plain_open_would(tmp_path):
         os.umask(old)
     # mkstemp alone would leave 0o600: results unreadable to anyone else on a shared machine
     assert stat.S_IMODE((tmp_path / "atomic.json").stat().st_mode) == 0o644
+
+
+def test_every_json_file_of_a_fresh_run_and_of_the_committed_results_is_strict(tmp_path, capsys):
+    """A MuJoCo run has no normalised score (NaN in memory): its files must still parse strictly,
+    and so must its eval output and every committed result."""
+    from pathlib import Path
+
+    from tiny_config import tiny_config
+
+    from stable_metarl.algorithms.runner import train
+    from stable_metarl.cli import main
+
+    cfg = tiny_config(**{"env.name": "cheetah-vel", "env.group": "trivial", "encoder.num_clusters": 2})
+    run = tmp_path / "run"
+    train(cfg.validate(), run, progress=False)
+    summary = _strict_loads((run / "summary.json").read_text())
+    assert summary["test"]["final_score"] is None  # no oracle to normalise by: undefined, so null
+    for line in (run / "metrics.jsonl").read_text().splitlines():
+        _strict_loads(line)
+    assert main(["eval", str(run)]) == 0
+    _strict_loads(capsys.readouterr().out)
+    root = Path(__file__).parent.parent / "benchmarks"
+    files = [*root.glob("results/**/*.json"), *root.glob("archive/**/*.json")]
+    assert len(files) > 100
+    for path in files:
+        _strict_loads(path.read_text())
+    for path in [*root.glob("results/**/*.jsonl"), *root.glob("archive/**/*.jsonl")]:
+        for line in path.read_text().splitlines():
+            _strict_loads(line)
