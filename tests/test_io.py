@@ -51,10 +51,9 @@ def test_every_json_file_of_a_fresh_run_and_of_the_committed_results_is_strict(t
     and so must its eval output and every committed result."""
     from pathlib import Path
 
-    from tiny_config import tiny_config
-
     from stable_metarl.algorithms.runner import train
     from stable_metarl.cli import main
+    from tiny_config import tiny_config
 
     cfg = tiny_config(**{"env.name": "cheetah-vel", "env.group": "trivial", "encoder.num_clusters": 2})
     run = tmp_path / "run"
