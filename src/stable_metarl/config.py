@@ -52,11 +52,8 @@ class EncoderConfig:
     tie_orbits: bool = False  #: experimental: one mean per orbit, J-transformed per cluster (did not help)
     decoder_hidden: int = 64  #: width of the state and reward decoders
     scale_decoder: bool = False  #: the decoders work in the input-scaled units too
-    #: steps the decoders reconstruct: "last" | "window" | "episode" (so far) | "trajectory" (any, future
-    #: included) | "segment" (any, while the same task was active: non-stationary envs)
-    decode: str = "trajectory"
-    #: mixture fit: "em" (responsibility-weighted; corrects a confident wrong side) | "elbo" | "marginal" | "both"
-    objective: str = "em"
+    decode: str = "trajectory"  #: steps decoded: last | window | episode | trajectory (future too) | segment (NS)
+    objective: str = "em"  #: mixture fit: em (corrects a confident wrong side) | elbo | marginal | both
     symlog_rewards: bool = False  #: the reward decoder predicts sign(r) log(1 + |r|)
     lr: float = 3e-3  #: encoder/decoder learning rate (one of the report's key parameters)
     batch_size: int = 256  #: contexts per ELBO step

@@ -134,9 +134,16 @@ def parse_param(key: str, spec: Any) -> Param:
 
 
 def check_against_config(params: list[Param], base: ExperimentConfig) -> None:
-    """Every key exists and every end of every range is a valid value for it."""
+    """Every key exists and every value a trial can draw is valid for it: every choice, every
+    integer of an int range (a rule such as "a multiple of |G|" can fail inside it), and the ends
+    and grid of a float range (the ranges of float keys are intervals)."""
     for p in params:
-        probes = list(p.choices) if p.kind == "categorical" else [p.low, p.high, *p.grid]
+        if p.kind == "categorical":
+            probes = list(p.choices)
+        elif p.kind == "int" and (p.high - p.low) / p.step <= 10_000:
+            probes = [*range(int(p.low), int(p.high) + 1, p.step), *p.grid]
+        else:
+            probes = [p.low, p.high, *p.grid]
         for value in probes:
             try:
                 apply_overrides(copy.deepcopy(base), {p.key: value}).validate()
