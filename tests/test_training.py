@@ -8,7 +8,7 @@ import torch
 import yaml
 
 from stable_metarl.algorithms.runner import TrainingDiverged, load_experiment, train
-from stable_metarl.algorithms.stable import StableExperiment
+from stable_metarl.algorithms.stable import StableExperiment, sac_batch
 from stable_metarl.cli import main
 from stable_metarl.config import PRESET_DIR, ConfigError, ExperimentConfig, apply_overrides, load_preset
 from tiny_config import TINY, tiny_config
@@ -131,19 +131,36 @@ def test_relabeled_encodings_match_those_seen_while_acting(context):
 
 
 @pytest.mark.parametrize("context", ["episode", "window"])
-def test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer(tmp_path, context):
+def test_relabel_per_batch_gives_sac_the_encodings_the_buffer_relabel_stores(context):
     """The encoder is fixed during the SAC steps, so encoding each batch on the fly (TIGR) gives
-    the encodings the buffer relabel stored: on a short run every metric agrees bit for bit (on
-    full Toy1D runs rounding differences appear after two SAC epochs, from the GRU's other batch
-    sizes). "none" keeps the collector's older encodings and must differ (the control that
-    shows the test can fail)."""
+    the encodings the buffer relabel stored, batch for batch (on full Toy1D runs rounding
+    differences appear after two SAC epochs, from the GRU's other batch sizes). Encodings kept
+    from collection ("none") are older and must differ: the control that shows the test can fail."""
+    cfg = tiny_cfg(**{"encoder.context": context, "train.recon_steps": 10, "train.relabel": "none"})
+    exp = StableExperiment(cfg)
+    for _ in range(3):
+        exp.run_epoch()
+
+    def batch(on_the_fly: bool):
+        torch.manual_seed(7)  # the same rows and times each time
+        return sac_batch(exp.agent, exp.replay, 64, encode_on_the_fly=on_the_fly)
+
+    as_collected, on_the_fly = batch(False), batch(True)
+    exp.relabel()
+    relabeled = batch(False)
+    assert torch.equal(on_the_fly.obs, relabeled.obs)
+    assert torch.allclose(on_the_fly.enc, relabeled.enc, atol=1e-6)
+    assert torch.allclose(on_the_fly.next_enc, relabeled.next_enc, atol=1e-6)
+    assert not torch.allclose(as_collected.enc, relabeled.enc, atol=1e-3)
+
+
+def test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer(tmp_path):
+    """End to end, on a short run every metric agrees bit for bit."""
     runs = {}
-    for mode in ("buffer", "batch", "none"):
-        cfg = tiny_cfg(**{"encoder.context": context, "train.relabel": mode, "train.recon_steps": 10})
-        train(cfg, tmp_path / mode, progress=False)
+    for mode in ("buffer", "batch"):
+        train(tiny_cfg(**{"train.relabel": mode, "train.epochs": 3}), tmp_path / mode, progress=False)
         runs[mode] = read_metrics(tmp_path / mode)  # every loss, return and evaluation, without timings
     assert runs["batch"] == runs["buffer"]
-    assert runs["none"] != runs["buffer"]
 
 
 def test_relabel_none_gives_sac_the_encodings_computed_while_collecting():
