@@ -13,6 +13,7 @@ from stable_metarl.config import (
     load_preset,
     parse_overrides,
 )
+from stable_metarl.envs import make_env
 from stable_metarl.eval.metrics import (
     THRESHOLDS,
     iqm,
@@ -34,6 +35,7 @@ from stable_metarl.suite.jobs import (
     job_config,
 )
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
+from stable_metarl.viz.report import write_results_report
 
 
 def _task_matrix(rows: list[dict], field: str) -> np.ndarray:
@@ -203,8 +205,6 @@ def result_staleness(result: dict) -> dict:
 
 def declared_group_order(env_name: str) -> int:
     """|G| of the symmetry the env declares; 1 means equivariant STABLE is TIGR-style there."""
-    from stable_metarl.envs import make_env
-
     env = make_env(env_name)
     try:
         return int(env.symmetry.group.order)
@@ -232,8 +232,6 @@ def write_env_report(results_dir: Path, env: str, out_dir: Path) -> Path:
     trajectories and encodings of STABLE's first seed on disk. Without one: an earlier report's
     figures if they show a method ranked higher in INFERRING_METHODS than any run on disk, else the
     first run on disk of the best-ranked method (any method's, last)."""
-    from stable_metarl.viz.report import write_results_report
-
     results = [json.loads(p.read_text()) for p in sorted((Path(results_dir) / env).glob("*/seed*.json"))]
     results.sort(key=lambda r: (*_stable_first(r["method"]), r["method"], r["seed"]))  # the table's order
     labels = {name: m.label for name, m in METHODS.items()}

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stable_metarl.algorithms.runner import load_experiment, train
 from stable_metarl.config import (
     ExperimentConfig,
     PearlConfig,
@@ -181,8 +182,6 @@ def check_stale(what: str, have: ExperimentConfig, cfg: ExperimentConfig) -> Non
 
 def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Path, overrides: dict) -> dict:
     """Train (or resume) one job and write its result file; returns the result."""
-    from stable_metarl.algorithms.runner import load_experiment, train
-
     cfg = job_config(env, method, seed, overrides)
     run_dir = Path(runs_dir) / env / method / f"seed{seed}"
     ckpt = run_dir / "checkpoints" / "last.pt"

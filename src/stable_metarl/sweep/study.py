@@ -29,7 +29,7 @@ from typing import Any
 import yaml
 
 from stable_metarl.algorithms.runner import TrainingDiverged
-from stable_metarl.config import ConfigError, ExperimentConfig
+from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides
 from stable_metarl.sweep.space import Param, base_values, suggest
 from stable_metarl.sweep.trial import OBJECTIVE_SPLITS, run_trial
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
@@ -351,8 +351,6 @@ def write_results(spec: SweepSpec, study) -> dict:
             "params": best.params,
         }
         cfg = copy.deepcopy(spec.base)
-        from stable_metarl.config import apply_overrides
-
         cfg = apply_overrides(cfg, best.params)
         cfg.train.threads = 0
         header = f"# Best config of sweep {spec.study_name!r} (trial {best.number}, objective {best.value:.4f}).\n"

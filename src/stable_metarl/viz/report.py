@@ -11,6 +11,7 @@ from pathlib import Path
 
 import yaml
 
+from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.utils.io import atomic_write_text, read_metrics
 from stable_metarl.viz import plots
 
@@ -44,8 +45,6 @@ def _velocity_dt(env) -> float:
 
 def _episode_figures(run_dir: str | Path, out: Path, suffix: str = "") -> list[Path]:
     """Position against goal, and the encoding, over one zero-shot episode per task of a run."""
-    from stable_metarl.algorithms.runner import load_experiment
-
     exp = load_experiment(run_dir)
     _, rollouts = exp.evaluate()
     positions = out / f"positions_vs_goals{suffix}.png"
