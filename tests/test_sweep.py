@@ -319,3 +319,15 @@ def test_grid_sampler_visits_every_point_once(tmp_path):
     points = sorted((r["params"]["sac.hidden"], r["params"]["train.eval_interval"]) for r in rows)
     assert points == [(16, 1), (16, 2), (32, 1), (32, 2)]  # the grid, not --trials, bounds the sweep
     assert main(args) == 0 and len(trials_of(sweep_dir)) == 4  # rerunning adds nothing
+
+
+def test_a_trial_seed_killed_before_its_first_checkpoint_starts_over(tmp_path):
+    from stable_metarl.sweep.trial import run_trial
+    from tiny_config import tiny_config
+
+    seed_dir = tmp_path / "trial" / "seed_0"
+    seed_dir.mkdir(parents=True)
+    (seed_dir / "config.yaml").write_text("env: {name: toy1d}\n")  # what a kill in epoch 1 leaves
+    (seed_dir / "metrics.jsonl").write_text("")
+    result = run_trial(tiny_config(**{"train.epochs": 2}), {}, [0], tmp_path / "trial")
+    assert result is not None and len((seed_dir / "metrics.jsonl").read_text().splitlines()) == 2

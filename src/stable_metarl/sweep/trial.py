@@ -60,7 +60,9 @@ def run_trial(
     for seed in seeds:
         run_dir = trial_dir / f"seed_{seed}"
         resume = (run_dir / "checkpoints" / "last.pt").exists()
-        runs.append(TrainingRun(None if resume else trial_config(base, params, seed), run_dir, resume=resume))
+        # a seed killed before its first checkpoint has nothing to continue: it starts over
+        cfg = None if resume else trial_config(base, params, seed)
+        runs.append(TrainingRun(cfg, run_dir, resume=resume, restart=not resume))
     try:
         while not all(r.done for r in runs):
             records = [r.step() for r in runs if not r.done]
