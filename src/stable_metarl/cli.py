@@ -1,7 +1,7 @@
 """Command line (SPEC §8). Bad input exits with code 2 and one line naming the key or file.
 
 stable-metarl train [--preset toy1d] [--run-dir DIR] [--restart] [key=value ...]   # a new run
-stable-metarl train --run-dir DIR --resume [train.epochs=N ...]   # continue it (RESUMABLE_KEYS may change)
+stable-metarl train --run-dir DIR --resume [train.epochs=N ...]   # continue it (run_dir.RESUMABLE_KEYS may change)
 stable-metarl eval RUN_DIR                                         # evaluate its last checkpoint
 stable-metarl report RUN_DIR|SWEEP_DIR ... [--out DIR]             # figures and report.md
 stable-metarl sweep --preset toy1d --space toy1d_report --sampler tpe --trials 16 --seeds 2 [key=value ...]
@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from stable_metarl.algorithms.run_dir import RESUMABLE_KEYS
 from stable_metarl.config import ConfigError, apply_overrides, load_preset, parse_overrides
 from stable_metarl.utils.io import strict_dumps
 
@@ -168,7 +169,11 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("train", help="train an agent")
     p.add_argument("--preset", help="preset name or YAML path (default: toy1d)")
     p.add_argument("--run-dir")
-    p.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help=f"continue the run in --run-dir from its checkpoint; overrides may change {', '.join(RESUMABLE_KEYS)}",
+    )
     p.add_argument("--restart", action="store_true", help="delete the run already in --run-dir and start over")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("overrides", nargs="*", help="key=value config overrides, e.g. sac.hidden=128")

@@ -100,12 +100,15 @@ class PearlAgent(nn.Module):
     def encoding_dim(self) -> int:
         return self.encoder.latent_dim
 
-    noise_dim = 0
+    @property
+    def noise_dim(self) -> int:
+        return 0  # PEARL draws no per-episode noise that relabeling would need
 
     def belief(self, batched_env=None, *, z: torch.Tensor | None = None, context=None) -> PearlBelief:
         """With ``z`` (B, n) every episode holds it (PEARL's collection and exploration); without,
         z is the posterior mean of ``context`` (``context_sums`` of earlier episodes) and of the
-        episode so far, updated every step."""
+        episode so far, updated every step. ``batched_env`` is not read (the signature is the
+        one the evaluator calls)."""
         return PearlBelief(self.encoder, z=z, context=context)
 
 
