@@ -299,6 +299,17 @@ def test_bad_api_input_raises_a_clear_error(name, call, fragment):
     assert fragment in message and "\n" not in message
 
 
+def test_every_numeric_field_has_a_range_and_every_range_a_field():
+    from stable_metarl.config import RANGES, flatten
+
+    numeric = {
+        k
+        for k, v in flatten(ExperimentConfig().to_dict()).items()
+        if isinstance(v, int | float) and not isinstance(v, bool)
+    }
+    assert numeric == set(RANGES)
+
+
 def test_the_table_covers_at_least_80_bad_inputs():
     assert len(BAD_OVERRIDES) + len(FILE_CASES) + CLI_CASE_COUNT + len(API_CASES) >= 80
 

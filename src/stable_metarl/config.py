@@ -156,13 +156,6 @@ class ExperimentConfig:
         for key, (value, allowed) in choices.items():
             if value not in allowed:
                 raise ConfigError(f"{key}={value!r}: expected one of {list(allowed)}")
-        tr = self.train
-        if tr.policy_input in ("belief", "grid") and tr.symmetry_breaking == "latent_sample":
-            raise ConfigError(
-                f"train.symmetry_breaking='latent_sample' needs train.policy_input='sample' (got "
-                f"{tr.policy_input!r}): a {tr.policy_input} encoding is deterministic, so an "
-                "equivariant agent would stay at the symmetric fixed point; use 'stochastic_first_action'"
-            )
         for key, value in flatten(self.to_dict()).items():
             if isinstance(value, bool) or not isinstance(value, int | float):
                 continue
@@ -181,6 +174,12 @@ class ExperimentConfig:
         from stable_metarl.envs.registry import env_facts  # the registry: which envs exist, and their shapes
 
         tr, enc = self.train, self.encoder
+        if tr.policy_input in ("belief", "grid") and tr.symmetry_breaking == "latent_sample":
+            raise ConfigError(
+                f"train.symmetry_breaking='latent_sample' needs train.policy_input='sample' (got "
+                f"{tr.policy_input!r}): a {tr.policy_input} encoding is deterministic, so an "
+                "equivariant agent would stay at the symmetric fixed point; use 'stochastic_first_action'"
+            )
         if tr.buffer_episodes < tr.tasks_per_epoch:
             raise ConfigError(
                 f"train.buffer_episodes={tr.buffer_episodes}: expected >= train.tasks_per_epoch={tr.tasks_per_epoch} "
