@@ -31,23 +31,22 @@ DEMO_AGENTS = {"stable": "declared", "trivial": "trivial"}
 def _train(args) -> int:
     from stable_metarl.algorithms.runner import TrainingDiverged, train
 
-    cfg, resume_overrides = None, parse_overrides(args.overrides)
+    cfg, overrides, preset = None, parse_overrides(args.overrides), args.preset or "toy1d"
     if args.resume:
         if args.preset is not None:
             raise ConfigError("--resume continues the run's own config: drop --preset")
         if args.restart:
             raise ConfigError("--resume and --restart exclude each other")
     else:
-        preset = args.preset or "toy1d"
-        cfg = apply_overrides(load_preset(preset), resume_overrides).validate()
-    run_dir = Path(args.run_dir or f"runs/{args.preset or 'toy1d'}-{time.strftime('%Y%m%d-%H%M%S')}")
+        cfg = apply_overrides(load_preset(preset), overrides).validate()
+    run_dir = Path(args.run_dir or f"runs/{preset}-{time.strftime('%Y%m%d-%H%M%S')}")
     try:
         result = train(
             cfg,
             run_dir,
             resume=args.resume,
             restart=args.restart,
-            resume_overrides=resume_overrides if args.resume else None,
+            resume_overrides=overrides if args.resume else None,
             progress=not args.quiet,
             on_resume=_print_resume_changes,
         )

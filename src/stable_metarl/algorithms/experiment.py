@@ -4,6 +4,7 @@ epoch records, checkpoints of the common parts)."""
 
 from __future__ import annotations
 
+import json
 import time
 from contextlib import contextmanager
 from typing import Protocol
@@ -11,7 +12,6 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.checkpoint import load_loop_state, loop_state
 from stable_metarl.config import ExperimentConfig
 from stable_metarl.envs import make_env
 from stable_metarl.replay import EpisodicReplay
@@ -116,15 +116,36 @@ class ExperimentBase:
         raise NotImplementedError
 
     # ------------------------------------------------------------------ checkpointing
-    #: the method's own optimisers, by checkpoint key (SAC's are common)
     def extra_optimizers(self) -> dict:
+        """The method's own optimisers, by checkpoint key (SAC's are common)."""
         return {}
 
     def state_dict(self) -> dict:
-        return loop_state(self) | {k: opt.state_dict() for k, opt in self.extra_optimizers().items()}
+        """Everything to continue bit for bit: the agent's modules, the optimisers, the replay,
+        the counters and all RNG states."""
+        sac = self.agent.sac
+        return {
+            "agent": self.agent.state_dict(),
+            "policy_opt": sac.policy_opt.state_dict(),
+            "critic_opt": sac.critic_opt.state_dict(),
+            "alpha_opt": sac.alpha_opt.state_dict(),
+            "replay": self.replay.state_dict(),
+            "counters": {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates},
+            "torch_rng": torch.get_rng_state(),
+            "numpy_rng": json.dumps(self.rng.bit_generator.state),  # big ints: stored as text
+        } | {k: opt.state_dict() for k, opt in self.extra_optimizers().items()}
 
     def load_state_dict(self, state: dict) -> None:
-        load_loop_state(self, state)
+        sac = self.agent.sac
+        self.agent.load_state_dict(state["agent"])
+        sac.policy_opt.load_state_dict(state["policy_opt"])
+        sac.critic_opt.load_state_dict(state["critic_opt"])
+        sac.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.replay.load_state_dict(state["replay"])
+        c = state["counters"]
+        self.epoch, self.env_steps, self.sac_updates = int(c["epoch"]), int(c["env_steps"]), int(c["sac_updates"])
+        torch.set_rng_state(state["torch_rng"])
+        self.rng.bit_generator.state = json.loads(state["numpy_rng"])
         for k, opt in self.extra_optimizers().items():
             opt.load_state_dict(state[k])
 

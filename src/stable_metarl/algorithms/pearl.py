@@ -176,8 +176,8 @@ class PearlExperiment(ExperimentBase):
         return record
 
     def collect(self) -> Rollout:
-        """Half the episodes act on a prior sample of z (exploration data), the rest, once there
-        are data, on a posterior sample of the task's stored transitions."""
+        """Episodes act on a prior sample of z (exploration data), or, for a share
+        ``posterior_fraction`` of the tasks with data, on a posterior sample of their stored steps."""
         tr, p = self.cfg.train, self.cfg.pearl
         pick = self.pick_tasks()
         tasks = [self.train_tasks[i] for i in pick]
@@ -198,7 +198,7 @@ class PearlExperiment(ExperimentBase):
     def update(self) -> dict[str, float]:
         """One SAC update on a meta-batch of tasks, each with z sampled from its own posterior."""
         p, B = self.cfg.pearl, self.cfg.sac.batch_size
-        have = torch.nonzero(self.replay.task_counts(len(self.train_tasks))).squeeze(1)
+        have = self.replay.tasks_with_data()
         M = min(p.meta_batch, B)
         tasks = have[torch.randint(0, have.shape[0], (M,))]
         mean, var = self._posterior_of(tasks)

@@ -69,7 +69,10 @@ def clear_run(run_dir: Path) -> None:
     for child in run_dir.iterdir():
         if child.name == ".lock":
             continue
-        shutil.rmtree(child) if child.is_dir() and not child.is_symlink() else child.unlink()
+        if child.is_dir() and not child.is_symlink():
+            shutil.rmtree(child)
+        else:
+            child.unlink()
 
 
 def remove_temporaries(run_dir: Path) -> list[Path]:

@@ -35,7 +35,7 @@ from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
 
 
 class TrainingDiverged(RuntimeError):
-    """A loss became NaN/inf; the last good checkpoint is kept."""
+    """A loss or the state became NaN/inf; the last good checkpoint, if any, is kept."""
 
 
 @dataclass

@@ -12,7 +12,6 @@ import numpy as np
 import torch
 
 from stable_metarl.collection.belief import Belief
-from stable_metarl.replay.transition import TransitionLayout
 
 
 @dataclass
@@ -58,8 +57,7 @@ def rollout(
     start = batched_env.reset() if start_states is None else batched_env.reset(start=start_states)
     obs = torch.as_tensor(start, dtype=torch.float32)
     B, H, d = batched_env.num_envs, batched_env.horizon, obs.shape[1]
-    a_dim = agent.spaces.action.dim
-    layout = TransitionLayout(d, a_dim)
+    a_dim, layout = agent.spaces.action.dim, agent.spaces.layout
     out_obs, out_act, out_rew, out_next = (
         torch.zeros(B, H, d),
         torch.zeros(B, H, a_dim),

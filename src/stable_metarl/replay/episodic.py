@@ -33,7 +33,7 @@ class EpisodicReplay:
         self.size = 0
         self.cursor = 0
         self.layout = TransitionLayout(obs_dim, act_dim)
-        self._by_task = None  # (order, counts, starts) of the stored rows by task; rebuilt after a change
+        self._by_task = None  # (order, counts, starts, tasks with data) of the stored rows; rebuilt after a change
 
     @property
     def transition_dim(self) -> int:
@@ -98,7 +98,8 @@ class EpisodicReplay:
         if self._by_task is None:
             ids = self.task_id[: self.size]
             counts = torch.bincount(ids, minlength=int(ids.max()) + 1 if self.size else 0)
-            self._by_task = (torch.argsort(ids, stable=True), counts, torch.cumsum(counts, 0) - counts)
+            order, starts = torch.argsort(ids, stable=True), torch.cumsum(counts, 0) - counts
+            self._by_task = (order, counts, starts, torch.nonzero(counts).squeeze(1))
         return self._by_task
 
     def task_counts(self, num_tasks: int) -> torch.Tensor:
@@ -106,9 +107,13 @@ class EpisodicReplay:
         counts = self._task_index()[1]
         return torch.cat([counts, torch.zeros(max(num_tasks - counts.shape[0], 0), dtype=counts.dtype)])[:num_tasks]
 
+    def tasks_with_data(self) -> torch.Tensor:
+        """The task ids with at least one stored episode."""
+        return self._task_index()[3]
+
     def sample_task_steps(self, tasks: torch.Tensor, n: int) -> tuple[torch.Tensor, ...]:
         """n random stored steps of each task (each must have data): obs, act, rew, next_obs (M, n, .)."""
-        order, counts, starts = self._task_index()
+        order, counts, starts, _ = self._task_index()
         k = (torch.rand(tasks.shape[0], n) * counts[tasks][:, None]).long()
         rows = order[starts[tasks][:, None] + k]
         return self.steps(rows, torch.randint(0, self.horizon, rows.shape))

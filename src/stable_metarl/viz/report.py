@@ -16,10 +16,6 @@ from stable_metarl.utils.io import atomic_write_text, read_metrics
 from stable_metarl.viz import plots
 
 
-def _metrics(run_dir: Path) -> list[dict]:
-    return read_metrics(run_dir / "metrics.jsonl")
-
-
 def run_label(run_dir: Path, summary: dict) -> str:
     """What distinguishes methods: env, algorithm or group, and a non-default policy input."""
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -63,7 +59,7 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
     rows = []
     for rd in run_dirs:
         summary = json.loads((rd / "summary.json").read_text())
-        groups.setdefault(run_label(rd, summary), []).append(_metrics(rd))
+        groups.setdefault(run_label(rd, summary), []).append(read_metrics(rd / "metrics.jsonl"))
         rows.append((rd, summary))
     figs = [
         plots.learning_curves(groups, out / "score_vs_epoch.png", "epoch"),
