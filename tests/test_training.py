@@ -155,12 +155,13 @@ def test_relabel_per_batch_gives_sac_the_encodings_the_buffer_relabel_stores(con
 
 
 def test_relabel_per_batch_trains_exactly_like_relabeling_the_buffer(tmp_path):
-    """End to end, on a short run every metric agrees bit for bit."""
+    """End to end, on a short run every metric agrees bit for bit; "none" must differ (the control)."""
     runs = {}
-    for mode in ("buffer", "batch"):
+    for mode in ("buffer", "batch", "none"):
         train(tiny_cfg(**{"train.relabel": mode, "train.epochs": 3}), tmp_path / mode, progress=False)
         runs[mode] = read_metrics(tmp_path / mode)  # every loss, return and evaluation, without timings
     assert runs["batch"] == runs["buffer"]
+    assert runs["none"] != runs["buffer"]
 
 
 def test_relabel_none_gives_sac_the_encodings_computed_while_collecting():
