@@ -8,3 +8,4 @@ train:
   epochs: 60
   initial_epochs: 5
   initial_recon_steps: 0
+  recon_steps: 128

@@ -104,7 +104,7 @@ class TrainConfig:
     initial_epochs: int = 3  #: warm-up epochs collected before the first update
     warmup_actions: str = "persistent"  #: warm-up actions: "persistent" (one random action held per episode) | "policy"
     start_range: float = 0.0  #: experimental: toy training episodes start at x0 ~ U[-r, r]^d
-    recon_steps: int = 128  #: ELBO steps per epoch (reference STABLE: 128)
+    recon_steps: int = 256  #: ELBO steps per epoch (reference STABLE: 128)
     initial_recon_steps: int = 600  #: extra ELBO steps on the warm-up data before the first SAC update
     encoder_epochs: int = 0  #: experimental: freeze the encoder after this many epochs (0: never)
     policy_steps: int = 1024  #: SAC updates per epoch

@@ -18,4 +18,5 @@ train:
   initial_epochs: 2
   warmup_actions: policy
   initial_recon_steps: 0
+  recon_steps: 128
   eval_interval: 1

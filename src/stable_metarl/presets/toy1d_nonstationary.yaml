@@ -17,3 +17,4 @@ train:
   tasks_per_epoch: 10
   initial_epochs: 5
   initial_recon_steps: 0
+  recon_steps: 128
