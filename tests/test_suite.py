@@ -3,6 +3,7 @@ re-adaptation after task changes, channel separation, and the ablation networks.
 
 import json
 import shutil
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -25,6 +26,7 @@ from stable_metarl.suite.aggregate import (
     family_aggregate,
     is_suite_results,
     ood_comparison,
+    result_staleness,
     split_aggregate,
     write_env_report,
 )
@@ -439,3 +441,13 @@ def test_coverage_counts_missing_seeds_and_estimates_their_cost_from_measured_ti
     full = {e: {m: [100.0] * cov["envs"][e]["planned"] for m in ("stable", "tigr")} for e in cov["envs"]}
     done = results_markdown({"total_wall_clock_s": 1.0, "envs": {}, "coverage": coverage(full, ["stable", "tigr"])})
     assert "Plan: all " in done and "would take" not in done
+
+
+def test_committed_suite_results_are_what_todays_configs_would_run():
+    """A changed default or preset must move the results it invalidates out of
+    benchmarks/results/suite (the check above shows such a result is caught)."""
+    root = Path(__file__).parents[1] / "benchmarks" / "results" / "suite"
+    paths = sorted(root.glob("*/*/seed*.json"))
+    assert len(paths) > 100
+    stale = {str(p.relative_to(root)): result_staleness(json.loads(p.read_text())) for p in paths}
+    assert {k: v for k, v in stale.items() if v} == {}
