@@ -139,7 +139,8 @@ def result_path(results_dir: Path, env: str, method: str, seed: int) -> Path:
     return Path(results_dir) / env / method / f"seed{seed}.json"
 
 
-#: keys that do not change what a run computes (1 and 2 threads gave identical Toy1D scores)
+#: keys that do not change what a run is: the thread count changes only float rounding (a Toy1D
+#: seed's curves with 1 and 2 threads agree at the first evaluation and part after it)
 _NOT_RESULT_KEYS = {"train.threads", "train.checkpoint_interval"}
 
 
