@@ -445,7 +445,8 @@ def test_coverage_counts_missing_seeds_and_estimates_their_cost_from_measured_ti
 
 def test_committed_suite_results_are_what_todays_configs_would_run():
     """A changed default or preset must move the results it invalidates out of
-    benchmarks/results/suite (the check above shows such a result is caught)."""
+    benchmarks/results/suite (test_suite_runs_skips_done_jobs_... shows that such a result is
+    caught)."""
     root = Path(__file__).parents[1] / "benchmarks" / "results" / "suite"
     paths = sorted(root.glob("*/*/seed*.json"))
     assert len(paths) > 100
