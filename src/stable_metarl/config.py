@@ -168,7 +168,6 @@ class ExperimentConfig:
         self._check_cross_fields()
         return self
 
-
     def _check_cross_fields(self) -> None:
         """Rules between fields, and between fields and the env they name."""
         from stable_metarl.envs.registry import env_facts  # the registry: which envs exist, and their shapes

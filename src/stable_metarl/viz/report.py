@@ -157,9 +157,7 @@ def write_results_report(
         "|---|---|---|---|---|---|---|",
     ]
     for r in results:
-        cells = " | ".join(
-            _cell(r[k].get(m)) for k, m in (("test", "final"), ("ood", "final"), ("test", "stability"))
-        )
+        cells = " | ".join(_cell(r[k].get(m)) for k, m in (("test", "final"), ("ood", "final"), ("test", "stability")))
         lines.append(
             f"| {r['env']} | {labels.get(r['method'], r['method'])} | {r['seed']} | {cells} | {r['wall_clock_s']:.0f} |"
         )
