@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from stable_metarl.algorithms.runner import load_experiment
-from stable_metarl.eval.goal_inference import decoded_goals
+from stable_metarl.eval.goal_inference import decoded_beliefs
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
@@ -25,13 +25,9 @@ def measure(exp) -> dict:
     torch.manual_seed(0)  # the same evaluation noise at every call
     results, rollouts = exp.evaluate()
     out = {}
-    grid = torch.linspace(-30, 30, 1201)
     for split, ro in rollouts.items():
         goals = np.array([float(t.target[0]) for t in exp.eval_tasks[split]])
-        last = ro.component_means.shape[1] - 1
-        decoded = decoded_goals(exp.agent.decoder, ro.component_means[:, [last]], exp.agent.spaces.num_clusters, grid)
-        best = ro.posterior_probs[:, last].argmax(-1)
-        decoded = decoded[:, 0].gather(-1, best[:, None])[:, 0].numpy()
+        decoded = decoded_beliefs(exp.agent, ro, [ro.component_means.shape[1] - 1])[2][:, 0]  # after the episode
         stay = ro.next_obs[:, -50:, 0].numpy().mean(1)
         out[split] = {
             "score": results[split]["score"],

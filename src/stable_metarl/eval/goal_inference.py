@@ -31,6 +31,17 @@ def decoded_goals(decoder, component_means: torch.Tensor, num_clusters: int, gri
     return grid.to(z)[reward.argmax(-1)].reshape(*lead, ck)
 
 
+def decoded_beliefs(agent, rollout, steps, *, bound: float = 30.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """After each of ``steps`` steps of every episode: the decoded goal of each mixture component
+    and its probability, (B, S, C*K) each, and the decoded goal of the most likely one (B, S)."""
+    grid = torch.linspace(-bound, bound, int(20 * bound) + 1)
+    means = rollout.component_means[:, steps]  # (B, S, C*K, 1)
+    probs = rollout.posterior_probs[:, steps].numpy()  # (B, S, C*K)
+    decoded = decoded_goals(agent.decoder, means, agent.spaces.num_clusters, grid).numpy()
+    best = np.take_along_axis(decoded, probs.argmax(-1)[..., None], -1)[..., 0]
+    return decoded, probs, best
+
+
 def goal_inference(agent, rollout, tasks, *, steps=INFERENCE_STEPS, bound: float = 30.0) -> dict[str, float]:
     """``side_prob_t{t}``: the posterior's probability on components whose decoded goal lies on
     the true goal's side, after t steps, mean over tasks; ``goal_error_t{t}``: |decoded goal of
@@ -39,14 +50,10 @@ def goal_inference(agent, rollout, tasks, *, steps=INFERENCE_STEPS, bound: float
         return {}
     goals = np.array([float(np.asarray(t.target).reshape(-1)[0]) for t in tasks])
     steps = [t for t in steps if t < rollout.component_means.shape[1]]
-    grid = torch.linspace(-bound, bound, int(20 * bound) + 1)
-    means = rollout.component_means[:, steps]  # (B, S, C*K, 1)
-    probs = rollout.posterior_probs[:, steps].numpy()  # (B, S, C*K)
-    decoded = decoded_goals(agent.decoder, means, agent.spaces.num_clusters, grid).numpy()
+    decoded, probs, best = decoded_beliefs(agent, rollout, steps, bound=bound)
     right_side = np.sign(decoded) == np.sign(goals)[:, None, None]
     side_prob = (probs * right_side).sum(-1)  # (B, S)
-    best = probs.argmax(-1)
-    error = np.abs(np.take_along_axis(decoded, best[..., None], -1)[..., 0] - goals[:, None])
+    error = np.abs(best - goals[:, None])
     out = {}
     for i, t in enumerate(steps):
         out[f"side_prob_t{t}"] = float(side_prob[:, i].mean())
