@@ -14,7 +14,6 @@ correlation of each latent dimension with the target; and the two losses that tr
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.collection import rollout
 from stable_metarl.eval.evaluator import rollout_results
 from stable_metarl.eval.metrics import iqm
-from stable_metarl.utils.io import atomic_write_text, strict_dumps
+from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
 
 
 def probe_run(run_dir: Path) -> dict:
@@ -51,7 +50,7 @@ def probe_run(run_dir: Path) -> dict:
             "corr_z_target": corr,
         }
     # the two losses that train PEARL's encoder, over the run's last 10 epochs
-    rows = [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    rows = read_metrics(Path(run_dir) / "metrics.jsonl")
     rows = [r for r in rows if "pearl/kl" in r][-10:]
     out["critic_loss"] = float(np.mean([r["sac/critic_loss"] for r in rows]))
     # pearl/kl is per task; the loss sums it over the meta-batch

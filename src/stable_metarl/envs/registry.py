@@ -77,8 +77,6 @@ class EnvFacts:
 @functools.cache
 def env_facts(name: str) -> EnvFacts:
     """EnvFacts of a registered env; ValueError (with a near miss) for an unknown name."""
-    if not isinstance(name, str) or not any(name in (s, g) for s, (g, _) in _FACTORIES.items()):
-        raise ValueError(unknown_env_message(name))
     env = make_env(name)
     try:
         sym = env.symmetry
