@@ -1,0 +1,55 @@
+"""What a finished run's epochs cost: its whole wall clock, and the median [25 %, 75 %] over the
+epochs after the first update of collection + ELBO + relabeling + SAC, and of ELBO and SAC alone.
+The first update epoch is left out: it also runs the ELBO pretraining.
+
+    python benchmarks/probes/epoch_times.py RUN_DIR ... [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
+
+PARTS = ("collect_s", "elbo_s", "relabel_s", "sac_s")
+
+
+def epoch_times(run_dir: Path) -> dict:
+    updates = [r for r in read_metrics(run_dir / "metrics.jsonl") if r.get("sac_s", 0) > 0][1:]
+    summary = json.loads((run_dir / "summary.json").read_text())
+
+    def spread(values) -> list[float]:
+        return [float(np.median(values)), *map(float, np.percentile(values, [25, 75]))]
+
+    return {
+        "run": run_dir.name,
+        "wall_clock_s": summary["wall_clock_s"],
+        "epochs": len(updates),
+        "epoch_s": spread([sum(r.get(k, 0.0) for k in PARTS) for r in updates]),
+        "elbo_s": spread([r["elbo_s"] for r in updates]),
+        "sac_s": spread([r["sac_s"] for r in updates]),
+        "time_to_threshold": {split: summary[split]["time_to_threshold"] for split in ("test", "ood")},
+    }
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dirs", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args(argv)
+    rows = [epoch_times(d) for d in args.run_dirs]
+    for r in rows:
+        e = r["epoch_s"]
+        print(f"{r['run']}: {r['wall_clock_s']:.0f} s; an epoch {e[0]:.2f} s [{e[1]:.2f}, {e[2]:.2f}] ({r['epochs']})")
+    if args.out:
+        atomic_write_text(args.out, strict_dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
