@@ -13,7 +13,7 @@ from stable_metarl.config import (
     load_preset,
     parse_overrides,
 )
-from stable_metarl.envs import make_env
+from stable_metarl.envs.registry import env_facts
 from stable_metarl.eval.metrics import (
     THRESHOLDS,
     iqm,
@@ -205,11 +205,7 @@ def result_staleness(result: dict) -> dict:
 
 def declared_group_order(env_name: str) -> int:
     """|G| of the symmetry the env declares; 1 means equivariant STABLE is TIGR-style there."""
-    env = make_env(env_name)
-    try:
-        return int(env.symmetry.group.order)
-    finally:
-        env.close()
+    return env_facts(env_name).group_order
 
 
 def ood_comparison(rows: dict) -> dict:
