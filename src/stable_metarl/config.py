@@ -107,7 +107,7 @@ class TrainConfig:
     recon_steps: int = 256  #: ELBO steps per epoch (reference STABLE: 128)
     initial_recon_steps: int = 600  #: extra ELBO steps on the warm-up data before the first SAC update
     encoder_epochs: int = 0  #: experimental: freeze the encoder after this many epochs (0: never)
-    policy_steps: int = 1024  #: SAC updates per epoch
+    policy_steps: int = 2048  #: SAC updates per epoch (reference STABLE: 2048, on 5x the env steps per epoch)
     relabel: str = "buffer"  #: SAC's encodings: "buffer" (re-encoded, CEMRL) | "batch" (on the fly, TIGR) | "none"
     policy_input: str = "sample"  #: what the policy sees: "sample" | "belief" | "grid" | "oracle" (the true task)
     sample_confidence: bool = True  #: "sample": also the sampled component's probability and log-std

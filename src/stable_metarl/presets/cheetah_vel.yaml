@@ -19,4 +19,5 @@ train:
   warmup_actions: policy
   initial_recon_steps: 0
   recon_steps: 128
+  policy_steps: 1024
   eval_interval: 1

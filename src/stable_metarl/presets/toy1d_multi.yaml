@@ -15,3 +15,4 @@ train:
   initial_epochs: 5
   initial_recon_steps: 0
   recon_steps: 128
+  policy_steps: 1024
