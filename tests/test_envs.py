@@ -175,31 +175,101 @@ def test_mujoco_envs_check_env_and_conformance(name):
     check_env(env, skip_render_check=True)
     report = check_symmetry(env, num_tasks=3, num_states=5, warmup_steps=30)
     assert report.ok(1e-6), report
-    assert env.symmetry.group.order == (4 if name == "ant-goal" else 1)
+    assert env.symmetry.group.order == (8 if name == "ant-goal" else 1)
 
 
-@pytest.mark.filterwarnings("ignore::UserWarning")
-def test_ant_symmetry_negative_control_and_ood_split():
+def _ant_with_generators(state_generators=None, action_generators=None):
+    """AntGoal whose declared D4 action uses other generator matrices (a negative control)."""
     from stable_metarl.envs.mujoco_tasks import AntGoal
+    from stable_metarl.symmetry import Representation
 
-    class WorldOnly(AntGoal):  # rotates the torso but forgets to permute the legs
+    class Altered(AntGoal):
         @property
         def symmetry(self):
             sym = AntGoal.symmetry.fget(self)
-            L = sym.state_rep.matrices[1].copy()
-            L[12:20, 12:20] = np.eye(8)
-            L[26:34, 26:34] = np.eye(8)
-            from stable_metarl.symmetry import Representation
+            g = sym.group
+            states = [sym.state_rep.matrices[g.words.index((i,))] for i in range(g.num_generators)]
+            actions = [sym.action_rep.matrices[g.words.index((i,))] for i in range(g.num_generators)]
+            states = state_generators(states) if state_generators else states
+            actions = action_generators(actions) if action_generators else actions
+            return type(sym)(
+                g,
+                Representation.from_generators(g, states),
+                Representation.from_generators(g, actions),
+                sym.act_on_task,
+                task_rep=sym.task_rep,
+            )
 
-            rep = Representation.from_generators(sym.group, [L])
-            return type(sym)(sym.group, rep, sym.action_rep, sym.act_on_task)
+    return Altered()
 
-    assert not check_symmetry(WorldOnly(), num_tasks=2, num_states=3).ok(1e-3)
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_ant_d4_negative_controls_and_ood_split():
+    from stable_metarl.envs.mujoco_tasks import AntGoal
+
+    def legs_unpermuted(states):  # turns the torso but forgets the legs
+        turn = states[0].copy()
+        turn[12:20, 12:20] = turn[26:34, 26:34] = np.eye(8)
+        return [turn, states[1]]
+
+    def hips_kept(states):  # a mirror that forgets a mirror reverses the hips' angles
+        mirror = states[1].copy()
+        for block in (slice(12, 20), slice(26, 34)):
+            mirror[block, block] = np.abs(mirror[block, block])
+        return [states[0], mirror]
+
+    def spin_kept(states):  # a mirror that maps the angular velocity as a plain vector
+        mirror = states[1].copy()
+        mirror[23:26, 23:26] = -mirror[23:26, 23:26]
+        return [states[0], mirror]
+
+    def actions_hips_kept(actions):
+        return [actions[0], np.abs(actions[1])]
+
+    for altered in (
+        _ant_with_generators(legs_unpermuted),
+        _ant_with_generators(hips_kept, actions_hips_kept),
+        _ant_with_generators(spin_kept),
+    ):
+        assert not check_symmetry(altered, num_tasks=2, num_states=3).ok(1e-3)
     env = AntGoal()
     ang = [np.mod(np.arctan2(t.target[1], t.target[0]), 2 * np.pi) for t in env.sample_tasks(100, "ood", 0)]
     assert min(ang) >= np.pi / 2
     with pytest.raises(ValueError, match="within radius 3"):
         env.set_task(Task(0, np.array([3.0, 3.0])))
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_ant_contact_forces_follow_their_d4_action_and_the_reward_is_the_anchors():
+    from stable_metarl.envs.mujoco_tasks import AntGoal
+
+    env = AntGoal()
+    sym, rep = env.symmetry, env.contact_force_rep()
+    rng = np.random.default_rng(0)
+    worst = worst_wrong = largest = 0.0
+    torque_as_vector = rep.matrices.copy()  # negative control: torques mapped like forces
+    for b in range(env.model.nbody):
+        torque_as_vector[:, 6 * b : 6 * b + 3] *= np.linalg.det(sym.task_rep.matrices)[:, None, None]
+    for k in range(4):
+        env.set_task(env.sample_tasks(1, "train", k)[0])
+        env.reset(seed=k)
+        for _ in range(int(rng.integers(10, 40))):
+            env.step(rng.uniform(-1, 1, 8))
+        s, a = env.get_sim_state(), rng.uniform(-1, 1, 8)
+        env.set_sim_state(s)
+        _, r, *_ = env.step(a)
+        f = env.data.cfrc_ext.ravel().copy()
+        largest = max(largest, float(np.abs(f).max()))
+        xy = env.data.qpos[:2]
+        contact = 5e-4 * float(np.sum(np.clip(env.data.cfrc_ext, -1, 1) ** 2))
+        assert r == pytest.approx(-np.abs(xy - env.task.target).sum() - 0.1 * np.sum(a**2) - contact, abs=1e-12)
+        for g in range(sym.group.order):
+            env.set_sim_state(sym.state_rep.matrices[g] @ s)
+            env.step(sym.action_rep.matrices[g] @ a)
+            worst = max(worst, float(np.abs(env.data.cfrc_ext.ravel() - rep.matrices[g] @ f).max()))
+            worst_wrong = max(worst_wrong, float(np.abs(env.data.cfrc_ext.ravel() - torque_as_vector[g] @ f).max()))
+    assert largest > 1.0  # the feet touch the floor: the check is not of zeros
+    assert worst < 1e-8 and worst_wrong > 1e-3
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

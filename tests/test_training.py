@@ -291,13 +291,13 @@ def test_one_epoch_on_mujoco(env_name, latent):
             "train.tasks_per_epoch": 2,
             "env.num_test_tasks": 2,
             "env.num_ood_tasks": 2,
-            "encoder.num_clusters": 4,
+            "encoder.num_clusters": 8 if env_name == "ant-goal" else 4,
         }
     )
     exp = StableExperiment(cfg)
     record = exp.run_epoch()
     assert np.isfinite(record["eval/test_return"]) and exp.env_steps == 2 * exp.replay.horizon
-    assert exp.agent.spaces.group.order == (4 if env_name == "ant-goal" else 1)
+    assert exp.agent.spaces.group.order == (8 if env_name == "ant-goal" else 1)
 
 
 def test_oracle_encodings_are_the_true_task_and_survive_relabeling():

@@ -1,5 +1,5 @@
 """MuJoCo meta-tasks on Gymnasium v5 models (SPEC §3): cheetah-vel, cheetah-dir, the eight-family
-half-cheetah, and ant-goal with its C4 symmetry.
+half-cheetah, and ant-goal with its D4 symmetry.
 
 All episodes last ``horizon`` steps and never terminate. Observations are the full simulator
 state so that ``set_sim_state`` can restore it (needed by the symmetry conformance check).
@@ -7,8 +7,9 @@ state so that ``set_sim_state`` can restore it (needed by the symmetry conforman
 Ant-goal observation: Ant-v5's default observation carries the torso orientation as a
 quaternion, and a 90° rotation about z acts on quaternions by q -> q_r * q with q_r^4 = -1: that
 is a representation of C8, not of C4 (the double cover). The observation here carries the torso
-rotation *matrix* instead (R -> R_z R R_z^T, a representation of C4), plus x, y (excluded by default in
-Ant-v5, but goals live there) and no contact forces (their frame handling would need more care).
+rotation *matrix* instead (R -> W R W^T, a representation of D4), plus x, y (excluded by default in
+Ant-v5, but goals live there) and no contact forces (they are not part of the state the next
+step depends on; `AntGoal.contact_force_rep` gives their D4 action).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
 from stable_metarl.envs.task import EnvSymmetry, Task, TaskHolder, split_rng
-from stable_metarl.symmetry import Representation, cyclic, trivial_group
+from stable_metarl.symmetry import Representation, dihedral, trivial_group
 
 CTRL_COST = 0.05
 
@@ -190,21 +191,44 @@ class CheetahMulti(CheetahMeta):
 
 # ------------------------------------------------------------------------------------- ant-goal
 # Legs in body order: 1 front-left (0.2, 0.2), 2 front-right (-0.2, 0.2), 3 back (-0.2, -0.2),
-# 4 right-back (0.2, -0.2). A +90° rotation about z sends leg i to leg i+1. Hip axes are z
-# (unchanged); ankle axes alternate (-1, 1, 0) and (1, 1, 0), and R_z maps leg 1's and leg 3's
-# ankle axis to minus the next leg's, so those ankle angles change sign.
-_ANT_NEXT_LEG = {1: 2, 2: 3, 3: 4, 4: 1}
-_ANT_ANKLE_SIGN = {1: -1.0, 2: 1.0, 3: -1.0, 4: 1.0}
+# 4 right-back (0.2, -0.2). The body and the task distribution are symmetric under D4, generated
+# by the 90° turn about z and the mirror y -> -y. Each generator W maps the world by W, leg i onto
+# leg LEG[i], and each hinge angle of leg i to sign * the same hinge of leg LEG[i]:
+# - the turn: hip axes are z (kept); ankle axes alternate (-1, 1, 0) and (1, 1, 0), and R_z maps
+#   leg 1's and leg 3's ankle axis to minus the next leg's, so those ankle angles change sign;
+# - the mirror: it reverses the sense of every rotation, so the hips' angles (about z, a kept
+#   axis) change sign; an ankle axis goes to minus the mirrored leg's, which cancels that:
+#   ankle angles keep their sign.
+# Axial vectors (the torso's angular velocity, contact torques) also take det(W).
+_ANT_TURN = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+_ANT_MIRROR = np.diag([1.0, -1.0, 1.0])
+_ANT_GENERATORS = (  # (W, leg map, hip sign, ankle sign per leg), in dihedral(4)'s generator order
+    (_ANT_TURN, {1: 2, 2: 3, 3: 4, 4: 1}, {1: 1.0, 2: 1.0, 3: 1.0, 4: 1.0}, {1: -1.0, 2: 1.0, 3: -1.0, 4: 1.0}),
+    (_ANT_MIRROR, {1: 4, 4: 1, 2: 3, 3: 2}, {1: -1.0, 2: -1.0, 3: -1.0, 4: -1.0}, {1: 1.0, 2: 1.0, 3: 1.0, 4: 1.0}),
+)
 _ANT_QPOS_HIP = {1: 7, 2: 9, 3: 11, 4: 13}  # ankle = hip + 1
 _ANT_ACT_HIP = {4: 0, 1: 2, 2: 4, 3: 6}  # actuator order: hip_4, ankle_4, hip_1, ankle_1, ...
+_ANT_LEG_BODIES = {leg: 2 + 3 * (leg - 1) for leg in (1, 2, 3, 4)}  # leg root, its hip body, its ankle body
+ANT_CTRL_COST = 0.1
+
+
+def _ant_hinges(hip_of: dict[int, int], legs: dict[int, int], hip: dict[int, float], ankle: dict[int, float]):
+    """The signed permutation of the 8 hinges (hip, ankle of each leg) at the offsets ``hip_of``."""
+    m = np.zeros((8, 8))
+    for leg, image in legs.items():
+        h, hi = hip_of[leg], hip_of[image]
+        m[hi, h], m[hi + 1, h + 1] = hip[leg], ankle[leg]
+    return m
 
 
 class AntGoal(_MetaMujoco, AntEnv):
-    """Reach a goal in the disc of radius 3; C4 symmetry (90° about z, legs permuted).
+    """Reach a goal in the disc of radius 3; D4 symmetry (turns by 90° about z and mirrors, legs permuted).
 
     Observation (34): x, y, z, torso rotation matrix (9, row-major), 8 joint angles, world
     linear velocity (3), local angular velocity (3), 8 joint velocities. Train/test goals lie in
-    the first quadrant, OOD goals in the other three. Reward -||xy - goal|| - 0.05 |a|^2.
+    the first quadrant, OOD goals in the other three. Reward, as the PEARL and CEMRL codes define
+    it: -|xy - goal|_1 - 0.1 |a|^2 - the contact cost (5e-4 |clip(cfrc_ext, -1, 1)|^2). The L1
+    distance is what makes the task D4- and not O(2)-symmetric.
     """
 
     OBS_DIM = 34
@@ -247,10 +271,10 @@ class AntGoal(_MetaMujoco, AntEnv):
 
     def step(self, action):
         action = self._check_action(action)
-        self.do_simulation(action, self.frame_skip)
+        self.do_simulation(action, self.frame_skip)  # also fills cfrc_ext (mj_rnePostConstraint)
         self._t += 1
-        dist = float(np.linalg.norm(self.data.qpos[:2] - self._task.target))
-        reward = -dist - CTRL_COST * float(np.sum(action**2))
+        dist = float(np.sum(np.abs(self.data.qpos[:2] - self._task.target)))
+        reward = -dist - ANT_CTRL_COST * float(np.sum(action**2)) - float(self.contact_cost)
         return self._get_obs(), reward, False, self._t >= self.horizon, {"task": self._task}
 
     def get_sim_state(self) -> np.ndarray:
@@ -268,32 +292,46 @@ class AntGoal(_MetaMujoco, AntEnv):
 
     @property
     def symmetry(self) -> EnvSymmetry:
-        group = cyclic(4)
-        rz = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-        L = np.zeros((self.OBS_DIM, self.OBS_DIM))
-        L[0:3, 0:3] = rz  # x, y, z
-        # The body maps onto itself under its own 90° turn S = R_z with legs permuted, so the
-        # rotated ant is (R_z R S^-1, permuted joints): R -> R_z R R_z^T, row-major kron(R_z, R_z).
-        L[3:12, 3:12] = np.kron(rz, rz)
-        joints = np.zeros((8, 8))
-        act = np.zeros((8, 8))
-        for leg, nxt in _ANT_NEXT_LEG.items():
-            sign = _ANT_ANKLE_SIGN[leg]
-            h, hn = _ANT_QPOS_HIP[leg] - 7, _ANT_QPOS_HIP[nxt] - 7
-            joints[hn, h], joints[hn + 1, h + 1] = 1.0, sign
-            a, an = _ANT_ACT_HIP[leg], _ANT_ACT_HIP[nxt]
-            act[an, a], act[an + 1, a + 1] = 1.0, sign
-        L[12:20, 12:20] = joints
-        L[20:23, 20:23] = rz  # world-frame linear velocity
-        L[23:26, 23:26] = rz  # angular velocity in the torso frame, which turns by S = R_z
-        L[26:34, 26:34] = joints
-        state_rep = Representation.from_generators(group, [L], name="ant_state")
-        action_rep = Representation.from_generators(group, [act], name="ant_action")
+        group = dihedral(4)
+        states, actions = [], []
+        for w, legs, hip, ankle in _ANT_GENERATORS:
+            L = np.zeros((self.OBS_DIM, self.OBS_DIM))
+            L[0:3, 0:3] = w  # x, y, z
+            # the body maps onto itself under its own S = W with legs relabelled, so the mapped
+            # ant is (W R S^-1, permuted joints): R -> W R W^T, row-major kron(W, W)
+            L[3:12, 3:12] = np.kron(w, w)
+            joints = _ant_hinges({leg: q - 7 for leg, q in _ANT_QPOS_HIP.items()}, legs, hip, ankle)
+            L[12:20, 12:20] = joints
+            L[20:23, 20:23] = w  # world-frame linear velocity
+            L[23:26, 23:26] = np.linalg.det(w) * w  # angular velocity in the torso frame, which turns by S = W
+            L[26:34, 26:34] = joints
+            states.append(L)
+            actions.append(_ant_hinges(_ANT_ACT_HIP, legs, hip, ankle))
         goal_rep = Representation.defining(group)
         return EnvSymmetry(
             group,
-            state_rep,
-            action_rep,
+            Representation.from_generators(group, states, name="ant_state"),
+            Representation.from_generators(group, actions, name="ant_action"),
             lambda g, task: Task(task.family, goal_rep.matrices[g] @ task.target, "goal"),
             task_rep=goal_rep,
         )
+
+    def contact_force_rep(self) -> Representation:
+        """How D4 acts on ``data.cfrc_ext`` flattened, (body, [torque (3), force (3)]): the world and
+        the torso stay, each leg's three bodies go to the mapped leg's; a force maps by W and a
+        torque, an axial vector, by det(W) W. Not part of the observation: the conformance test
+        checks it so that the contact cost is known to be invariant for the right reason."""
+        nb = self.model.nbody
+        gens = []
+        for w, legs, _, _ in _ANT_GENERATORS:
+            block = np.zeros((6, 6))
+            block[:3, :3], block[3:, 3:] = np.linalg.det(w) * w, w
+            perm = np.arange(nb)
+            for leg, image in legs.items():
+                for k in range(3):
+                    perm[_ANT_LEG_BODIES[leg] + k] = _ANT_LEG_BODIES[image] + k
+            m = np.zeros((6 * nb, 6 * nb))
+            for b in range(nb):
+                m[6 * perm[b] : 6 * perm[b] + 6, 6 * b : 6 * b + 6] = block
+            gens.append(m)
+        return Representation.from_generators(dihedral(4), gens, name="ant_contact_forces")
