@@ -3,8 +3,8 @@
 # encoder.hidden 128: with 64 units the equivariant ELBO does not fit the held-action warm-up
 # data (reconstruction after 1200 steps: 20.3 against 4.7 with 128; benchmarks/probes/elbo_fit.py).
 # Made with the recipe before the fast Toy1D one (encoder lr 1e-3, no reward-gradient input,
-# no pretraining, 5 warm-up epochs, 60 epochs, 128 ELBO steps per epoch): a pilot of the fast
-# recipe is in docs/findings.md.
+# no pretraining, 5 warm-up epochs, 60 epochs, 128 ELBO steps and 1024 SAC updates per epoch):
+# a pilot of the fast recipe is in docs/findings.md.
 env:
   name: toy2d-c4
 encoder:
