@@ -8,6 +8,7 @@ Bad keys or values raise ``ConfigError`` naming the key and what was expected.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
@@ -122,7 +123,7 @@ class TrainConfig:
     eval_interval: int = 2  #: evaluate every this many epochs (a key parameter of the report)
     checkpoint_interval: int = 1  #: write a checkpoint every this many epochs
     seed: int = 0  #: seeds torch, NumPy and task sampling
-    device: str = "cpu"  #: "cpu"; GPU training is not built yet, so "cuda" is refused
+    device: str = "cpu"  #: "cpu", "cuda" or "cuda:N": where networks, optimisers, replay and inference live
     threads: int = 0  #: torch intra-op threads (0: leave torch's default)
 
 
@@ -137,7 +138,9 @@ class ExperimentConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
-    def validate(self) -> ExperimentConfig:
+    def validate(self, *, check_device: bool = True) -> ExperimentConfig:
+        """Every field in range and consistent; ``check_device``: also that this machine has
+        ``train.device`` (a saved config is read anywhere, training needs the device)."""
         choices = {
             "env.group": (self.env.group, ("declared", "trivial")),
             "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory", "segment")),
@@ -151,7 +154,6 @@ class ExperimentConfig:
                 self.train.symmetry_breaking,
                 ("latent_sample", "stochastic_first_action", "none"),
             ),
-            "train.device": (self.train.device, ("cpu",)),
         }
         for key, (value, allowed) in choices.items():
             if value not in allowed:
@@ -165,8 +167,27 @@ class ExperimentConfig:
             if value < low or value > high or (open_low and value == low) or (open_high and value == high):
                 lo, hi = "(" if open_low else "[", ")" if open_high else "]"
                 raise ConfigError(f"{key}={value!r}: expected a value in {lo}{low:g}, {high:g}{hi}")
+        self._check_device(available=check_device)
         self._check_cross_fields()
         return self
+
+    def _check_device(self, *, available: bool) -> None:
+        """train.device names a device (and, if ``available``, one this machine has)."""
+        import torch
+
+        dev = self.train.device
+        if dev != "cpu" and not re.fullmatch(r"cuda(:\d+)?", dev):
+            raise ConfigError(f"train.device={dev!r}: expected 'cpu', 'cuda' or 'cuda:N'")
+        if dev == "cpu" or not available:
+            return
+        if not torch.cuda.is_available():
+            raise ConfigError(f"train.device={dev!r}: CUDA is not available on this machine; use train.device='cpu'")
+        index = int(dev.split(":")[1]) if ":" in dev else 0
+        if index >= torch.cuda.device_count():
+            raise ConfigError(
+                f"train.device={dev!r}: this machine has {torch.cuda.device_count()} CUDA device(s), "
+                f"expected an index below {torch.cuda.device_count()}"
+            )
 
     def _check_cross_fields(self) -> None:
         """Rules between fields, and between fields and the env they name."""
@@ -379,7 +400,8 @@ CHANGED_DEFAULTS = {
 def config_from_dict(data: dict) -> ExperimentConfig:
     """A saved run config (config.yaml) -> the config that run was trained with."""
     flat = flatten(data)
-    return apply_overrides(ExperimentConfig(), {**CHANGED_DEFAULTS, **flat}).validate()
+    # a run trained on a GPU is still read (evaluated, reported, resumed with another device) here
+    return apply_overrides(ExperimentConfig(), {**CHANGED_DEFAULTS, **flat}).validate(check_device=False)
 
 
 def load_run_config(run_dir: str | Path) -> ExperimentConfig:

@@ -4,6 +4,8 @@ epoch records, checkpoints of the common parts)."""
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
 import time
 from contextlib import contextmanager
@@ -47,13 +49,36 @@ class EpochTimer:
         self.times[key] = time.perf_counter() - t0
 
 
+def device_scope(device: torch.device):
+    """Tensors made without a device go to ``device``. On the CPU nothing is entered: torch's
+    device mode intercepts every op, which would cost the dispatch-bound CPU loop its speed."""
+    return contextlib.nullcontext() if device.type == "cpu" else torch.device(device)
+
+
+def on_device(method):
+    """Run an experiment's method with its device as the default for new tensors."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with device_scope(self.device):
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
 class ExperimentBase:
     """The common set-up, in the order every method's random streams rely on: torch seeded,
     the env made, the agent built (``build_agent``), NumPy seeded, the task pools drawn, the
-    collector's batched env and the replay."""
+    collector's batched env and the replay. Everything torch holds lives on ``train.device``;
+    the envs step NumPy arrays on the CPU."""
 
     def __init__(self, cfg: ExperimentConfig) -> None:
         cfg.validate()
+        self.device = torch.device(cfg.train.device)
+        with device_scope(self.device):
+            self._build(cfg)
+
+    def _build(self, cfg: ExperimentConfig) -> None:
         self.cfg = cfg
         tr = cfg.train
         if tr.threads:
@@ -123,31 +148,47 @@ class ExperimentBase:
     def state_dict(self) -> dict:
         """Everything to continue bit for bit: the agent's modules, the optimisers, the replay,
         the counters and all RNG states."""
-        sac = self.agent.sac
-        return {
-            "agent": self.agent.state_dict(),
-            "policy_opt": sac.policy_opt.state_dict(),
-            "critic_opt": sac.critic_opt.state_dict(),
-            "alpha_opt": sac.alpha_opt.state_dict(),
-            "replay": self.replay.state_dict(),
-            "counters": {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates},
-            "torch_rng": torch.get_rng_state(),
-            "numpy_rng": json.dumps(self.rng.bit_generator.state),  # big ints: stored as text
-        } | {k: opt.state_dict() for k, opt in self.extra_optimizers().items()}
+        return (
+            {"agent": self.agent.state_dict()}
+            | {k: opt.state_dict() for k, opt in self.optimizers().items()}
+            | {
+                "replay": self.replay.state_dict(),
+                "counters": {"epoch": self.epoch, "env_steps": self.env_steps, "sac_updates": self.sac_updates},
+                "torch_rng": torch.get_rng_state(),
+                "numpy_rng": json.dumps(self.rng.bit_generator.state),  # big ints: stored as text
+            }
+            | ({"cuda_rng": torch.cuda.get_rng_state(self.device)} if self.device.type == "cuda" else {})
+        )
 
+    @on_device
     def load_state_dict(self, state: dict) -> None:
-        sac = self.agent.sac
+        """Continue from ``state``, which may come from another device (tensors are copied in)."""
         self.agent.load_state_dict(state["agent"])
-        sac.policy_opt.load_state_dict(state["policy_opt"])
-        sac.critic_opt.load_state_dict(state["critic_opt"])
-        sac.alpha_opt.load_state_dict(state["alpha_opt"])
+        for k, opt in self.optimizers().items():
+            opt.load_state_dict(state[k])
         self.replay.load_state_dict(state["replay"])
         c = state["counters"]
         self.epoch, self.env_steps, self.sac_updates = int(c["epoch"]), int(c["env_steps"]), int(c["sac_updates"])
         torch.set_rng_state(state["torch_rng"])
         self.rng.bit_generator.state = json.loads(state["numpy_rng"])
-        for k, opt in self.extra_optimizers().items():
-            opt.load_state_dict(state[k])
+        if self.device.type == "cuda" and "cuda_rng" in state:  # a CPU checkpoint has none
+            torch.cuda.set_rng_state(state["cuda_rng"], self.device)
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """Every optimiser of the experiment, by checkpoint key: SAC's and the method's own."""
+        sac = self.agent.sac
+        common = {"policy_opt": sac.policy_opt, "critic_opt": sac.critic_opt, "alpha_opt": sac.alpha_opt}
+        return common | self.extra_optimizers()
+
+    def tensors_off_device(self) -> list[str]:
+        """Names of the parameters, buffers, optimiser states and replay tensors that are not on
+        ``train.device`` (empty when all are)."""
+        named = [(f"agent.{k}", v) for k, v in self.agent.state_dict().items()]
+        for key, opt in self.optimizers().items():
+            for i, st in enumerate(opt.state.values()):
+                named += [(f"{key}.state[{i}].{k}", v) for k, v in st.items()]
+        named += [(f"replay.{k}", v) for k, v in self.replay.state_dict().items()]
+        return [name for name, v in named if isinstance(v, torch.Tensor) and v.device != self.device]
 
 
 def task_pools(cfg: ExperimentConfig, env) -> tuple[list, dict[str, list]]:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from stable_metarl.algorithms.experiment import EpochTimer, ExperimentBase
+from stable_metarl.algorithms.experiment import EpochTimer, ExperimentBase, on_device
 from stable_metarl.collection import Readout, Rollout, rollout
 from stable_metarl.config import ExperimentConfig
 from stable_metarl.eval.evaluator import rollout_results
@@ -160,6 +160,7 @@ class PearlExperiment(ExperimentBase):
         return self.agent.encoder.posterior(self.agent.encoder.layout.pack_core(*steps))
 
     # ------------------------------------------------------------------ one epoch
+    @on_device
     def run_epoch(self) -> dict:
         timer = EpochTimer()
         with timer("collect_s"):
@@ -227,6 +228,7 @@ class PearlExperiment(ExperimentBase):
             ctx = (ctx[0] + w, ctx[1] + wm)
         return ctx[1] / (1.0 + ctx[0]), (1.0 / (1.0 + ctx[0])).sqrt()
 
+    @on_device
     def evaluate(self) -> tuple[dict, dict[str, Rollout]]:
         """Both protocols on test and OOD tasks; the rollouts returned are the zero-shot ones."""
         results, rollouts = {}, {}

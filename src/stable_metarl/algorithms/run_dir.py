@@ -18,7 +18,13 @@ class RunDirError(ValueError):
 
 
 #: what ``--resume`` may change (anything else would make the continued run another experiment)
-RESUMABLE_KEYS = ("train.epochs", "train.eval_interval", "train.checkpoint_interval", "train.threads")
+RESUMABLE_KEYS = (
+    "train.epochs",
+    "train.eval_interval",
+    "train.checkpoint_interval",
+    "train.threads",
+    "train.device",  # a checkpoint loads on any device
+)
 
 #: files whose presence means the directory already holds a run
 RUN_FILES = ("config.yaml", "metrics.jsonl", "checkpoints/last.pt")

@@ -28,7 +28,7 @@ from stable_metarl.algorithms.run_dir import (
     remove_temporaries,
 )
 from stable_metarl.algorithms.stable import StableExperiment
-from stable_metarl.config import ExperimentConfig, apply_overrides, flatten, load_run_config
+from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides, flatten, load_run_config
 from stable_metarl.eval.metrics import stability, time_to_threshold
 from stable_metarl.sac.trainer import NonFiniteLossError
 from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
@@ -285,9 +285,19 @@ def make_experiment(cfg: ExperimentConfig) -> Experiment:
     return {"stable": StableExperiment, "pearl": PearlExperiment}[cfg.train.algorithm](cfg)
 
 
-def load_experiment(run_dir: str | Path) -> Experiment:
+def load_experiment(run_dir: str | Path, device: str | None = None) -> Experiment:
+    """A run directory's experiment at its checkpoint, on ``device``; by default on the device it
+    trained on, or on the CPU where this machine lacks that device (evaluating a GPU run here)."""
     run_dir = Path(run_dir)
-    exp = make_experiment(load_run_config(run_dir))
+    cfg = load_run_config(run_dir)
+    if device is None:
+        try:
+            cfg.validate()
+        except ConfigError:
+            device = "cpu"
+    if device is not None:
+        cfg = apply_overrides(cfg, {"train.device": device})
+    exp = make_experiment(cfg)
     exp.load_state_dict(load_checkpoint(run_dir / "checkpoints" / "last.pt"))
     return exp
 

@@ -18,7 +18,7 @@ import torch
 
 from stable_metarl.algorithms.agent import StableAgent
 from stable_metarl.algorithms.elbo_trainer import ElboTrainer
-from stable_metarl.algorithms.experiment import EpochTimer, ExperimentBase
+from stable_metarl.algorithms.experiment import EpochTimer, ExperimentBase, on_device
 from stable_metarl.collection import Rollout, rollout
 from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.sac import SACBatch
@@ -31,6 +31,7 @@ class StableExperiment(ExperimentBase):
         return agent
 
     # ------------------------------------------------------------------ one epoch
+    @on_device
     def run_epoch(self) -> dict:
         timer = EpochTimer()
         with timer("collect_s"):
@@ -119,6 +120,7 @@ class StableExperiment(ExperimentBase):
         return sac_batch(self.agent, self.replay, self.cfg.sac.batch_size, encode_on_the_fly=on_the_fly)
 
     # ------------------------------------------------------------------ evaluation and state
+    @on_device
     def evaluate(self):
         return evaluate(
             self.agent,

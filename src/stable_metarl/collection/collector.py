@@ -77,7 +77,7 @@ def rollout(
         det = deterministic and not (stochastic_first_action and t == 0)
         action = held if held is not None else agent.act(obs, readout.enc, deterministic=det)
         task_index[:, t] = batched_env.active_task_index()
-        next_obs, rew, _ = batched_env.step(action.numpy().astype(np.float64))
+        next_obs, rew, _ = batched_env.step(action.cpu().numpy().astype(np.float64))
         next_obs = torch.as_tensor(next_obs, dtype=torch.float32)
         rew = torch.as_tensor(rew, dtype=torch.float32)
         out_obs[:, t], out_act[:, t], out_rew[:, t], out_next[:, t] = obs, action, rew, next_obs

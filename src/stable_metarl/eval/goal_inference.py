@@ -36,8 +36,8 @@ def decoded_beliefs(agent, rollout, steps, *, bound: float = 30.0) -> tuple[np.n
     and its probability, (B, S, C*K) each, and the decoded goal of the most likely one (B, S)."""
     grid = torch.linspace(-bound, bound, int(20 * bound) + 1)
     means = rollout.component_means[:, steps]  # (B, S, C*K, 1)
-    probs = rollout.posterior_probs[:, steps].numpy()  # (B, S, C*K)
-    decoded = decoded_goals(agent.decoder, means, agent.spaces.num_clusters, grid).numpy()
+    probs = rollout.posterior_probs[:, steps].cpu().numpy()  # (B, S, C*K)
+    decoded = decoded_goals(agent.decoder, means, agent.spaces.num_clusters, grid).cpu().numpy()
     best = np.take_along_axis(decoded, probs.argmax(-1)[..., None], -1)[..., 0]
     return decoded, probs, best
 

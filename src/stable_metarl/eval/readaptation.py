@@ -25,8 +25,8 @@ def segment_readaptation(rollout, schedules, step_size: float, tol: float = 1.0)
         for s, e in zip(starts, ends, strict=True):
             task = schedule.tasks[int(idx[s])]
             g = np.asarray(task.target, dtype=np.float64)
-            x0 = rollout.obs[b, s, : g.size].numpy().astype(np.float64)
-            dist = np.linalg.norm(rollout.next_obs[b, s:e, : g.size].numpy() - g, axis=-1)
+            x0 = rollout.obs[b, s, : g.size].cpu().numpy().astype(np.float64)
+            dist = np.linalg.norm(rollout.next_obs[b, s:e, : g.size].cpu().numpy() - g, axis=-1)
             steps = np.arange(1, e - s + 1)
             oracle = np.maximum(np.linalg.norm(g - x0) - step_size * steps, 0.0)
             still = np.full_like(oracle, np.linalg.norm(g - x0))

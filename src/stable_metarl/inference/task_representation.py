@@ -69,7 +69,7 @@ class TaskRepresentation:
             # with the mean (a scalar variance commutes with J: still equivariant).
             spacing = 2 * grid_range / max(grid_resolution - 1, 1)
             self.kernel_var = (grid_smoothing * spacing) ** 2
-            self.rep = self._grid_rep(spaces, self.grid.double().numpy()).copies(C)
+            self.rep = self._grid_rep(spaces, self.grid.double().cpu().numpy()).copies(C)
 
     @staticmethod
     def _grid_rep(spaces: AgentSpaces, points: np.ndarray) -> Representation:

@@ -251,7 +251,7 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
             fams = np.array([t.family for t in exp.eval_tasks[split]])
             H = ro.posterior_probs.shape[1]
             table, sep = channel_probabilities(
-                ro.posterior_probs.numpy(), fams, exp.cfg.encoder.num_channels, from_step=H // 2
+                ro.posterior_probs.cpu().numpy(), fams, exp.cfg.encoder.num_channels, from_step=H // 2
             )
             out["channels"][split] = {"per_family": {str(k): v for k, v in table.items()}, "separation": sep}
     path = result_path(results_dir, env, method, seed)

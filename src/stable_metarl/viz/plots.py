@@ -67,8 +67,8 @@ def positions_vs_goals(rollouts: dict, tasks_by_split: dict, path: Path, max_tas
     )
     for col, (split, ro) in enumerate(rollouts.items()):
         tasks = tasks_by_split[split]
-        x = ro.next_obs[:, :, 0].numpy()
-        start = ro.obs[:, :1, 0].numpy()
+        x = ro.next_obs[:, :, 0].cpu().numpy()
+        start = ro.obs[:, :1, 0].cpu().numpy()
         v = np.diff(np.concatenate([start, x], axis=1), axis=1) / dt
         for row, fam in enumerate(families):
             ax = axes[row, col]
@@ -105,7 +105,7 @@ def _paths_in_plane(rollouts: dict, tasks_by_split: dict, path: Path, max_tasks:
     axes = np.atleast_1d(axes)
     for ax, (split, ro) in zip(axes, rollouts.items(), strict=True):
         tasks = tasks_by_split[split]
-        ends = ro.next_obs.numpy()
+        ends = ro.next_obs.cpu().numpy()
         xy = np.concatenate([np.zeros((ends.shape[0], 1, 2)), ends], axis=1)  # every episode starts at 0
         for i in range(min(max_tasks, len(tasks))):
             (line,) = ax.plot(xy[i, :, 0], xy[i, :, 1], lw=1.0)
@@ -131,11 +131,11 @@ def encoding_over_episode(rollouts: dict, tasks_by_split: dict, path: Path, max_
         tasks = tasks_by_split[split]
         for i in range(min(max_tasks, len(tasks))):
             goal = np.round(_goals_over_time(tasks[i], ro, i)[-1], 1)  # the final goal of a schedule
-            means = ro.posterior_means[i].numpy()  # (T, latent dim)
+            means = ro.posterior_means[i].cpu().numpy()  # (T, latent dim)
             (line,) = axes[0, j].plot(means[:, 0], lw=1.0, label=f"g={goal.tolist()}")
             for d in range(1, min(means.shape[1], len(_LATENT_STYLES))):  # a 2-D latent: z_1 dashed
                 axes[0, j].plot(means[:, d], lw=1.0, ls=_LATENT_STYLES[d], color=line.get_color())
-        probs = ro.posterior_probs[0].numpy()
+        probs = ro.posterior_probs[0].cpu().numpy()
         for k in range(probs.shape[1]):
             axes[1, j].plot(probs[:, k], lw=1.0, label=f"component {k}")
         axes[0, j].set_title(
