@@ -163,6 +163,27 @@ def test_trivial_group_gives_ordinary_layers_of_same_width():
     assert hidden.dim == 64
 
 
+@pytest.mark.parametrize("ensemble", [None, 3])
+def test_trivial_group_weights_are_their_coefficients_reshaped(ensemble):
+    """The trivial group's expansion would multiply by 1 and copy: it is a view of the
+    coefficients instead, with the same matrix; a C2 layer keeps its expansion."""
+    from stable_metarl.nn.linear import EquivariantWeight
+
+    torch.manual_seed(0)
+    g = trivial_group()
+    rin, rout = Representation.trivial(g).copies(5), regular_hidden(g, 7)
+    ew = EquivariantWeight(rin, rout, ensemble=ensemble)
+    w, b = ew()
+    lead = () if ensemble is None else (ensemble,)
+    assert torch.equal(w, ew.coef_0_0.reshape(*lead, 7, 5)) and torch.equal(b, ew.bias_coef_0.reshape(*lead, 7))
+    assert w.data_ptr() == ew.coef_0_0.data_ptr() and w.grad_fn is not None  # a view, still trained
+    w.sum().backward()
+    assert torch.equal(ew.coef_0_0.grad, torch.ones_like(ew.coef_0_0))
+    c2 = EquivariantWeight(regular_hidden(cyclic(2), 4), regular_hidden(cyclic(2), 4))
+    w2, _ = c2()
+    assert w2.data_ptr() != c2.coef_0_0.data_ptr()  # negative control: a real expansion
+
+
 def test_equivariant_mlp_has_fewer_parameters():
     g = dihedral(4)
     hidden = regular_hidden(g, 256)

@@ -182,8 +182,12 @@ class EquivariantWeight(nn.Module):
         lead = () if self.ensemble is None else (self.ensemble,)
         ref = next(iter(self._parameters.values()), None)
         dtype, device = (ref.dtype, ref.device) if ref is not None else (torch.float32, torch.device("cpu"))
-        pairs = [(i, j, f"coef_{name}", self._pair_plan(i, j, name, lead)) for i, j, name in self._pairs]
-        biases = {j: (key, self._bias_plan(j, lead)) for j, key in self._bias_blocks}
+        params = self._parameters
+        pairs = [
+            (i, j, f"coef_{name}", _reshape_if_same(self._pair_plan(i, j, name, lead), params[f"coef_{name}"]))
+            for i, j, name in self._pairs
+        ]
+        biases = {j: (key, _reshape_if_same(self._bias_plan(j, lead), params[key])) for j, key in self._bias_blocks}
         fields_in, fields_out = self._fields_in, self._fields_out
         if len(self.rho_in.blocks) == 1 and len(self.rho_out.blocks) == 1 and pairs:
             weight = _reads(*pairs[0][2:])
@@ -252,6 +256,24 @@ class EquivariantWeight(nn.Module):
         self._cache = None
         self._plan = None
         return super()._apply(fn, recurse)
+
+
+def _reshape_if_same(plan: Callable[[torch.Tensor], torch.Tensor], coef: torch.Tensor) -> Callable:
+    """``plan``, or a plain reshape of the coefficients where that is the same map: a block whose
+    basis is the 1x1 identity (every block of the trivial group) would multiply by 1 and copy, a
+    large share of a trivial-group SAC update (benchmarks/bench_sac.py). Decided on distinct
+    coefficients (1, 2, 3, ...; no random stream is touched), so a reshape is used only where it
+    gives exactly the plan's matrix."""
+    if coef.numel() >= 2**24:  # beyond float32's exact integers the probe's values could repeat
+        return plan
+    with torch.no_grad():
+        probe = torch.empty_like(coef)  # the parameter's strides: what the plan will see
+        probe.copy_(torch.arange(1, coef.numel() + 1, dtype=coef.dtype, device=coef.device).reshape(coef.shape))
+        out = plan(probe)
+        if out.numel() != probe.numel() or not torch.equal(out, probe.reshape(out.shape)):
+            return plan
+    shape = out.shape
+    return lambda c: c.reshape(shape)
 
 
 def _reads(key: str, plan: Callable[[torch.Tensor], torch.Tensor]) -> Callable[[dict], torch.Tensor]:
