@@ -22,9 +22,9 @@ from stable_metarl.algorithms.run_dir import RESUMABLE_KEYS
 from stable_metarl.config import ConfigError, apply_overrides, load_preset, parse_overrides
 from stable_metarl.utils.io import strict_dumps
 
-#: the demo trains the main preset as it is, for fewer epochs: 48 k env steps, by which the
+#: the demo trains the main preset as it is, for fewer epochs: 40 k env steps, by which the
 #: median fresh seed of the Toy1D suite scores 0.9 on test and on the mirrored goals
-DEMO_EPOCHS = 12
+DEMO_EPOCHS = 10
 #: the demo's two agents: the same code, the declared symmetry or none
 DEMO_AGENTS = {"stable": "declared", "trivial": "trivial"}
 
