@@ -24,7 +24,8 @@ def learning_curves(runs: dict[str, list[list[dict]]], path: Path, x_key: str = 
 
     Normalised scores where the env has them; returns where it has no oracle (MuJoCo)."""
     records = [m for seeds in runs.values() for s in seeds for m in s]
-    has_scores = any(np.isfinite(m.get(f"eval/{sp}_score", np.nan)) for m in records for sp in ("test", "ood"))
+    scores = (m.get(f"eval/{sp}_score") for m in records for sp in ("test", "ood"))
+    has_scores = any(v is not None and np.isfinite(v) for v in scores)  # a NaN is logged as null
     metric = "score" if has_scores else "return"
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
     for ax, split in zip(axes, ("test", "ood"), strict=True):
