@@ -121,11 +121,10 @@ def main(argv=None) -> int:
     )  # fmt: skip
     for update in (ours.update, plain.update):  # warm-up: plans, allocator, optimiser states
         per_update_ms(update, batch, 20)
-    rounds = [(per_update_ms(ours.update, batch, args.updates), per_update_ms(plain.update, batch, args.updates))]
-    for _ in range(args.rounds - 1):
-        rounds.append(
-            (per_update_ms(ours.update, batch, args.updates), per_update_ms(plain.update, batch, args.updates))
-        )
+    rounds = [
+        (per_update_ms(ours.update, batch, args.updates), per_update_ms(plain.update, batch, args.updates))
+        for _ in range(args.rounds)
+    ]
     ratios = [p / o for o, p in rounds]  # >1: ours is faster
     out = {
         "preset": args.preset,

@@ -171,6 +171,16 @@ class ExperimentConfig:
         self._check_cross_fields()
         return self
 
+    def device_available(self) -> bool:
+        """Whether this machine has ``train.device`` (a valid name is assumed)."""
+        import torch
+
+        dev = self.train.device
+        if dev == "cpu":
+            return True
+        index = int(dev.split(":")[1]) if ":" in dev else 0
+        return torch.cuda.is_available() and index < torch.cuda.device_count()
+
     def _check_device(self, *, available: bool) -> None:
         """train.device names a device (and, if ``available``, one this machine has)."""
         import torch
@@ -178,16 +188,14 @@ class ExperimentConfig:
         dev = self.train.device
         if dev != "cpu" and not re.fullmatch(r"cuda(:\d+)?", dev):
             raise ConfigError(f"train.device={dev!r}: expected 'cpu', 'cuda' or 'cuda:N'")
-        if dev == "cpu" or not available:
+        if not available or self.device_available():
             return
         if not torch.cuda.is_available():
             raise ConfigError(f"train.device={dev!r}: CUDA is not available on this machine; use train.device='cpu'")
-        index = int(dev.split(":")[1]) if ":" in dev else 0
-        if index >= torch.cuda.device_count():
-            raise ConfigError(
-                f"train.device={dev!r}: this machine has {torch.cuda.device_count()} CUDA device(s), "
-                f"expected an index below {torch.cuda.device_count()}"
-            )
+        raise ConfigError(
+            f"train.device={dev!r}: this machine has {torch.cuda.device_count()} CUDA device(s), "
+            f"expected an index below {torch.cuda.device_count()}"
+        )
 
     def _check_cross_fields(self) -> None:
         """Rules between fields, and between fields and the env they name."""

@@ -28,7 +28,7 @@ from stable_metarl.algorithms.run_dir import (
     remove_temporaries,
 )
 from stable_metarl.algorithms.stable import StableExperiment
-from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides, flatten, load_run_config
+from stable_metarl.config import ExperimentConfig, apply_overrides, flatten, load_run_config
 from stable_metarl.eval.metrics import stability, time_to_threshold
 from stable_metarl.sac.trainer import NonFiniteLossError
 from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
@@ -290,11 +290,8 @@ def load_experiment(run_dir: str | Path, device: str | None = None) -> Experimen
     trained on, or on the CPU where this machine lacks that device (evaluating a GPU run here)."""
     run_dir = Path(run_dir)
     cfg = load_run_config(run_dir)
-    if device is None:
-        try:
-            cfg.validate()
-        except ConfigError:
-            device = "cpu"
+    if device is None and not cfg.device_available():
+        device = "cpu"
     if device is not None:
         cfg = apply_overrides(cfg, {"train.device": device})
     exp = make_experiment(cfg)
