@@ -273,13 +273,46 @@ def test_ant_contact_forces_follow_their_d4_action_and_the_reward_is_the_anchors
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-def test_cheetah_multi_families_and_looped_batch():
-    env = make_env("cheetah-multi")
-    tasks = env.sample_tasks(64, "train", 0)
+def test_cheetah_multi_samples_every_family():
+    tasks = make_env("cheetah-multi").sample_tasks(64, "train", 0)
     assert {t.family for t in tasks} == set(range(8))
-    batch = env.batched(3)
-    batch.set_tasks(tasks[:3])
-    obs = batch.reset()
-    assert obs.shape == (3, 18)
-    obs, rew, trunc = batch.step(np.zeros((3, 6)))
-    assert rew.shape == (3,) and not trunc
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("name", MUJOCO)
+def test_batched_mujoco_env_matches_a_loop_of_single_envs(name, threads):
+    from stable_metarl.envs.looped import LoopedBatchEnv
+
+    env = make_env(name)
+    tasks = env.sample_tasks(3, "train", 4)  # cheetah-multi: three different families
+    batch, loop = env.batched(3, threads=threads), LoopedBatchEnv(type(env), 3, horizon=env.horizon)
+    assert batch.threads == threads
+    for b in (batch, loop):
+        b.set_tasks(tasks)
+    assert np.array_equal(batch.reset(), loop.reset())
+    actions = np.random.default_rng(1).uniform(-1, 1, (40, 3, env.action_space.shape[0]))
+    rewards = []
+    for a in actions:
+        (ob, rb, tb), (ol, rl, tl) = batch.step(a), loop.step(a)
+        assert np.array_equal(ob, ol) and tb == tl
+        assert np.array_equal(rb, rl), (rb, rl)
+        rewards.append(rb)
+    assert np.ptp(np.array(rewards)) > 0.1  # the bodies moved: the check is not of a standing start
+    # a second episode: resets reseed as the loop does
+    assert np.array_equal(batch.reset(), loop.reset())
+    batch.close()
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_batched_mujoco_env_rejects_bad_input():
+    env = make_env("cheetah-vel")
+    with pytest.raises(ValueError, match="threads=0: expected an integer >= 1"):
+        env.batched(2, threads=0)
+    batch = env.batched(2, threads=1)
+    with pytest.raises(ValueError, match="got 1 tasks for num_envs=2"):
+        batch.set_tasks(env.sample_tasks(1, "train", 0))
+    batch.set_tasks(env.sample_tasks(2, "train", 0))
+    batch.reset()
+    with pytest.raises(ValueError, match=r"actions have shape \(2, 5\), expected \(2, 6\)"):
+        batch.step(np.zeros((2, 5)))

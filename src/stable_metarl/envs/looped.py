@@ -1,6 +1,7 @@
-"""B copies of a simulator env stepped in a Python loop, with the batched-env interface.
+"""B copies of a simulator env stepped one ``step`` call at a time, with the batched-env interface.
 
-MuJoCo has no batched step here; the collector only needs ``set_tasks/reset/step``.
+The reference that ``BatchedMujocoEnv`` must match exactly and beat in speed
+(benchmarks/bench_envs.py); the collector uses the batched env.
 """
 
 from __future__ import annotations

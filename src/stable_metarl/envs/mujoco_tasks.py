@@ -33,9 +33,16 @@ def _trivial_symmetry(state_dim: int, action_dim: int) -> EnvSymmetry:
 
 
 class _MetaMujoco(TaskHolder):
-    """Shared plumbing of the MuJoCo meta-tasks: a horizon, action checks, the looped batch."""
+    """Shared plumbing of the MuJoCo meta-tasks: a horizon, action checks, the batch.
+
+    Observations and rewards are written once, for a batch (``batch_obs``, ``batch_rewards``), and
+    the single env's ``step`` calls them with one row, so that ``BatchedMujocoEnv`` computes exactly
+    what a loop of single envs would."""
 
     horizon: int
+    #: whether the reward reads ``data.cfrc_ext`` (the steps then run mj_rnePostConstraint, as
+    #: Gymnasium's do_simulation does)
+    reads_contact_forces: bool = False
 
     def _init_meta(self, horizon: int) -> None:
         self.horizon = int(horizon)
@@ -48,10 +55,33 @@ class _MetaMujoco(TaskHolder):
             raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
         return action
 
-    def batched(self, num_envs: int):
-        from stable_metarl.envs.looped import LoopedBatchEnv
+    def batched(self, num_envs: int, threads: int | None = None):
+        """``num_envs`` copies stepped together (``BatchedMujocoEnv``); ``threads`` as there."""
+        from stable_metarl.envs.mujoco_batch import BatchedMujocoEnv
 
-        return LoopedBatchEnv(type(self), num_envs, horizon=self.horizon)
+        return BatchedMujocoEnv(type(self), num_envs, threads=threads, horizon=self.horizon)
+
+    def _step_rows(self, action: np.ndarray) -> tuple[np.ndarray, float]:
+        """Simulate one step of this env and return (obs, reward) through the batch functions."""
+        action = self._check_action(action)
+        qpos_before = self.data.qpos.copy()
+        self.do_simulation(action, self.frame_skip)  # also fills cfrc_ext (mj_rnePostConstraint)
+        self._t += 1
+        cfrc = self.data.cfrc_ext[None] if self.reads_contact_forces else None
+        rows = (qpos_before[None], self.data.qpos[None], self.data.qvel[None])
+        task = (np.asarray(self._task.target, dtype=np.float64)[None], np.array([self._task.family]))
+        reward = self.batch_rewards(*rows, action[None], *task, cfrc)[0]
+        return self.batch_obs(self.data.qpos[None], self.data.qvel[None])[0], float(reward)
+
+    def batch_obs(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """(B, nq), (B, nv) -> observations (B, obs dim)."""
+        raise NotImplementedError
+
+    def batch_rewards(self, qpos_before, qpos, qvel, actions, targets, families, contact_forces) -> np.ndarray:
+        """Rewards (B,) of steps that went from ``qpos_before`` to (``qpos``, ``qvel``) under
+        ``actions`` (B, nu), for tasks with ``targets`` (B, k) and ``families`` (B,);
+        ``contact_forces`` (B, nbody, 6) where ``reads_contact_forces``, else None."""
+        raise NotImplementedError
 
 
 class CheetahMeta(_MetaMujoco, HalfCheetahEnv):
@@ -74,14 +104,15 @@ class CheetahMeta(_MetaMujoco, HalfCheetahEnv):
         return HalfCheetahEnv.reset_model(self)
 
     def step(self, action):
-        action = self._check_action(action)
-        x_before = self.data.qpos[0]
-        self.do_simulation(action, self.frame_skip)
-        self._t += 1
-        reward = self._task_reward((self.data.qpos[0] - x_before) / self.dt, action) - CTRL_COST * float(
-            np.sum(action**2)
-        )
-        return self._get_obs(), reward, False, self._t >= self.horizon, {"task": self._task}
+        obs, reward = self._step_rows(action)
+        return obs, reward, False, self._t >= self.horizon, {"task": self._task}
+
+    def batch_obs(self, qpos, qvel):
+        return np.concatenate([qpos, qvel], axis=-1)
+
+    def batch_rewards(self, qpos_before, qpos, qvel, actions, targets, families, contact_forces):
+        vx = (qpos[:, 0] - qpos_before[:, 0]) / self.dt
+        return self._task_rewards(vx, qpos, qvel, targets, families) - CTRL_COST * np.sum(actions**2, axis=-1)
 
     def get_sim_state(self) -> np.ndarray:
         return np.concatenate([self.data.qpos, self.data.qvel]).copy()
@@ -94,7 +125,8 @@ class CheetahMeta(_MetaMujoco, HalfCheetahEnv):
     def symmetry(self) -> EnvSymmetry:
         return _trivial_symmetry(self.observation_space.shape[0], self.action_space.shape[0])
 
-    def _task_reward(self, vx: float, action: np.ndarray) -> float:
+    def _task_rewards(self, vx, qpos, qvel, targets, families) -> np.ndarray:
+        """The task's part of the reward (B,), before the control cost."""
         raise NotImplementedError
 
 
@@ -112,8 +144,8 @@ class CheetahVel(CheetahMeta):
         if task.family != 0 or np.shape(task.target) != (1,) or not 0.0 <= task.target[0] <= 4.0:
             raise ValueError(f"cheetah-vel task {task}: expected family 0 and target velocity in [0, 4]")
 
-    def _task_reward(self, vx, action):
-        return -abs(vx - float(self._task.target[0]))
+    def _task_rewards(self, vx, qpos, qvel, targets, families):
+        return -np.abs(vx - targets[:, 0])
 
 
 class CheetahDir(CheetahMeta):
@@ -129,8 +161,8 @@ class CheetahDir(CheetahMeta):
         if task.family != 0 or np.shape(task.target) != (1,) or task.target[0] not in (-1.0, 1.0):
             raise ValueError(f"cheetah-dir task {task}: expected family 0 and direction -1 or +1")
 
-    def _task_reward(self, vx, action):
-        return float(self._task.target[0]) * vx
+    def _task_rewards(self, vx, qpos, qvel, targets, families):
+        return targets[:, 0] * vx
 
 
 # Eight TIGR-style families: (name, quantity, target range); quantity is read from the state.
@@ -176,17 +208,17 @@ class CheetahMulti(CheetahMeta):
                 f"cheetah-multi task target {task.target[0]} is outside the family's range [{lo}, {hi}] (+25 %)"
             )
 
-    def _task_reward(self, vx, action):
-        name, quantity, _ = CHEETAH_FAMILIES[self._task.family]
-        value = {
+    def _task_rewards(self, vx, qpos, qvel, targets, families):
+        quantities = {
             "vx": vx,
-            "x": self.data.qpos[0],
-            "pitch": self.data.qpos[2],
-            "vz_abs": abs(self.data.qvel[1]),
-            "pitch_rate": self.data.qvel[2],
-        }[quantity]
-        target = float(self._task.target[0])
-        return -abs(value - target) / abs(target)
+            "x": qpos[:, 0],
+            "pitch": qpos[:, 2],
+            "vz_abs": np.abs(qvel[:, 1]),
+            "pitch_rate": qvel[:, 2],
+        }
+        value = np.stack([quantities[CHEETAH_FAMILIES[f][1]][i] for i, f in enumerate(families)])
+        target = targets[:, 0]
+        return -np.abs(value - target) / np.abs(target)
 
 
 # ------------------------------------------------------------------------------------- ant-goal
@@ -212,6 +244,15 @@ _ANT_LEG_BODIES = {leg: 2 + 3 * (leg - 1) for leg in (1, 2, 3, 4)}  # leg root, 
 ANT_CTRL_COST = 0.1
 
 
+def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (B, 4) -> rotation matrices (B, 9), row-major, by MuJoCo's own
+    mju_quat2Mat (a NumPy formula differs from it in the last bit)."""
+    out = np.zeros((q.shape[0], 9))
+    for row, quat in zip(out, q, strict=True):
+        mujoco.mju_quat2Mat(row, quat)
+    return out
+
+
 def _ant_hinges(hip_of: dict[int, int], legs: dict[int, int], hip: dict[int, float], ankle: dict[int, float]):
     """The signed permutation of the 8 hinges (hip, ankle of each leg) at the offsets ``hip_of``."""
     m = np.zeros((8, 8))
@@ -232,6 +273,7 @@ class AntGoal(_MetaMujoco, AntEnv):
     """
 
     OBS_DIM = 34
+    reads_contact_forces = True
 
     def __init__(self, horizon: int = 200, **kwargs) -> None:
         AntEnv.__init__(
@@ -270,18 +312,20 @@ class AntGoal(_MetaMujoco, AntEnv):
         return self.get_sim_state()
 
     def step(self, action):
-        action = self._check_action(action)
-        self.do_simulation(action, self.frame_skip)  # also fills cfrc_ext (mj_rnePostConstraint)
-        self._t += 1
-        dist = float(np.sum(np.abs(self.data.qpos[:2] - self._task.target)))
-        reward = -dist - ANT_CTRL_COST * float(np.sum(action**2)) - float(self.contact_cost)
-        return self._get_obs(), reward, False, self._t >= self.horizon, {"task": self._task}
+        obs, reward = self._step_rows(action)
+        return obs, reward, False, self._t >= self.horizon, {"task": self._task}
+
+    def batch_obs(self, qpos, qvel):
+        return np.concatenate([qpos[:, :3], _quat_to_matrix(qpos[:, 3:7]), qpos[:, 7:15], qvel], axis=-1)
+
+    def batch_rewards(self, qpos_before, qpos, qvel, actions, targets, families, contact_forces):
+        dist = np.sum(np.abs(qpos[:, :2] - targets), axis=-1)
+        low, high = self._contact_force_range
+        contact = self._contact_cost_weight * np.sum(np.square(np.clip(contact_forces, low, high)), axis=(1, 2))
+        return -dist - ANT_CTRL_COST * np.sum(actions**2, axis=-1) - contact
 
     def get_sim_state(self) -> np.ndarray:
-        qpos, qvel = self.data.qpos, self.data.qvel
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, qpos[3:7])
-        return np.concatenate([qpos[:3], rot, qpos[7:15], qvel]).copy()
+        return self.batch_obs(self.data.qpos[None], self.data.qvel[None])[0]
 
     def set_sim_state(self, state: np.ndarray) -> None:
         state = np.asarray(state, dtype=np.float64)

@@ -1,0 +1,111 @@
+"""B MuJoCo meta-envs stepped together, with the batched-env interface the collector uses.
+
+A loop of Gymnasium ``step`` calls spends most of its time in Python around the physics (action
+checks, info dicts, per-env reward code). Here each step sets every env's controls, runs
+``mj_step`` on each env's own ``MjData`` (on a thread pool: MuJoCo releases the GIL while it
+simulates) and computes observations and rewards for the whole batch in NumPy, with the env
+class's own ``batch_obs`` and ``batch_rewards``, the functions its single ``step`` calls. Each
+env keeps its simulator state between steps (the solver's warm start included), so the batch
+produces exactly what a loop of single envs would (tests/test_envs.py).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import mujoco
+import numpy as np
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (a worker pinned with taskset gets 1)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class BatchedMujocoEnv:
+    """``num_envs`` instances of ``env_cls`` (built with ``env_kwargs``); ``threads`` simulate them
+    (None: the CPUs this process may run on, at most one per env)."""
+
+    def __init__(self, env_cls, num_envs: int, *, threads: int | None = None, **env_kwargs) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r}: expected an integer >= 1")
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads={threads!r}: expected an integer >= 1, or None for the available CPUs")
+        self.envs = [env_cls(**env_kwargs) for _ in range(num_envs)]
+        self.num_envs = num_envs
+        first = self.envs[0]
+        self.horizon = first.horizon
+        self.observation_space, self.action_space = first.observation_space, first.action_space
+        self._action_dim = first.model.nu
+        self.threads = min(num_envs, threads if threads is not None else available_cpus())
+        # env k is simulated by thread k % threads: contiguous work per thread, same order always
+        self._shares = [list(range(k, num_envs, self.threads)) for k in range(self.threads)]
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self.t = 0
+        self._seed = 0
+
+    def set_tasks(self, tasks) -> None:
+        if len(tasks) != self.num_envs:
+            raise ValueError(f"set_tasks: got {len(tasks)} tasks for num_envs={self.num_envs}")
+        for env, task in zip(self.envs, tasks, strict=True):
+            env.set_task(task)
+        self.tasks = list(tasks)
+        self._targets = np.stack([np.asarray(t.target, dtype=np.float64) for t in self.tasks])
+        self._families = np.array([t.family for t in self.tasks])
+
+    def reset(self) -> np.ndarray:
+        """Every env resets as a single one would, env i with seed (the batch's count) + i."""
+        self.t = 0
+        obs = [env.reset(seed=self._seed + i)[0] for i, env in enumerate(self.envs)]
+        self._seed += self.num_envs
+        return np.stack(obs)
+
+    def active_targets(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._families.copy(), self._targets.copy()
+
+    def active_task_index(self) -> np.ndarray:
+        return np.zeros(self.num_envs, dtype=np.int64)
+
+    def _simulate(self, share: list[int], actions: np.ndarray) -> None:
+        post = self.envs[0].reads_contact_forces
+        for k in share:
+            env = self.envs[k]
+            model, data = env.model, env.data
+            data.ctrl[:] = actions[k]
+            mujoco.mj_step(model, data, nstep=env.frame_skip)
+            if post:  # what Gymnasium's do_simulation adds after the steps
+                mujoco.mj_rnePostConstraint(model, data)
+            env._t += 1
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """actions (B, nu) -> (obs (B, D), rewards (B,), truncated)."""
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, self._action_dim):
+            raise ValueError(f"actions have shape {actions.shape}, expected ({self.num_envs}, {self._action_dim})")
+        qpos_before = np.stack([env.data.qpos for env in self.envs])
+        if self._pool is None:
+            self._simulate(self._shares[0], actions)
+        else:
+            for done in [self._pool.submit(self._simulate, share, actions) for share in self._shares]:
+                done.result()  # re-raises a simulation error here
+        qpos = np.stack([env.data.qpos for env in self.envs])
+        qvel = np.stack([env.data.qvel for env in self.envs])
+        first = self.envs[0]
+        forces = np.stack([env.data.cfrc_ext for env in self.envs]) if first.reads_contact_forces else None
+        rewards = first.batch_rewards(qpos_before, qpos, qvel, actions, self._targets, self._families, forces)
+        self.t += 1
+        return first.batch_obs(qpos, qvel), rewards, self.t >= self.horizon
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def __del__(self) -> None:
+        pool = getattr(self, "_pool", None)
+        if pool is not None:
+            pool.shutdown(wait=False)
