@@ -90,3 +90,22 @@ def test_equivariant_gru_training_path_is_the_inference_path_and_equivariant(nam
             return tuple(t.detach() for t in gru(a, b))
 
     assert equivariance_error(training_path, [rin, hidden], [hidden, hidden], [x, h0]) < 1e-10
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_equivariant_gru_single_step_while_acting_equals_the_sequence_pass(dtype):
+    """Acting folds one transition at a time (a cell op); relabeling runs whole sequences
+    (torch's GRU). Step by step, the cell must give the sequence pass's states bit for bit."""
+    torch.manual_seed(3)
+    group = GROUPS["C2"]()
+    rin = reps_for(group)["defining"] + reps_for(group)["trivial"]
+    hidden = regular_hidden(group, 16)
+    gru = EquivariantGRU(rin, hidden).to(dtype)
+    x = torch.randn(6, 9, rin.dim, dtype=dtype)
+    with torch.no_grad():
+        seq, _ = gru(x, torch.zeros(6, hidden.dim, dtype=dtype))
+        h = torch.zeros(6, hidden.dim, dtype=dtype)
+        for t in range(x.shape[1]):
+            out, h = gru(x[:, t : t + 1], h)
+            assert out.shape == (6, 1, hidden.dim)
+            assert torch.equal(h, seq[:, t]), (t, (h - seq[:, t]).abs().max())

@@ -28,9 +28,14 @@ def available_cpus() -> int:
 
 class BatchedMujocoEnv:
     """``num_envs`` instances of ``env_cls`` (built with ``env_kwargs``); ``threads`` simulate them
-    (None: the CPUs this process may run on, at most one per env)."""
+    (None: the CPUs this process may run on, at most one per env).
 
-    def __init__(self, env_cls, num_envs: int, *, threads: int | None = None, **env_kwargs) -> None:
+    One thread by default: a thread pays off only where the physics outweighs the Python around
+    it. At 20 envs with the agent's inference, one thread collected at 1.27x the loop's rate on
+    cheetah-vel and 1.18x on ant-goal, two threads at 1.10x and 1.18x
+    (benchmarks/results/envs.json); the inference takes most of a step."""
+
+    def __init__(self, env_cls, num_envs: int, *, threads: int | None = 1, **env_kwargs) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs={num_envs!r}: expected an integer >= 1")
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):

@@ -55,7 +55,7 @@ class _MetaMujoco(TaskHolder):
             raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
         return action
 
-    def batched(self, num_envs: int, threads: int | None = None):
+    def batched(self, num_envs: int, threads: int | None = 1):
         """``num_envs`` copies stepped together (``BatchedMujocoEnv``); ``threads`` as there."""
         from stable_metarl.envs.mujoco_batch import BatchedMujocoEnv
 

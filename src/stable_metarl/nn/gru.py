@@ -46,7 +46,12 @@ class EquivariantGRU(nn.Module):
             # training: the hand-written backward takes about half the time of autograd through nn.GRU
             out = gru_sequence(x, w["weight_ih_l0"], w["weight_hh_l0"], w["bias_ih_l0"], w["bias_hh_l0"], h0)
             return out, out[:, -1]
-        # inference (acting, relabeling): torch's fused forward is the fastest
+        if x.shape[1] == 1 and h0 is not None:
+            # one step while acting: the cell op gives nn.GRU's numbers bit for bit, without the
+            # cost of a functional call (a third of a step's inference at 20 envs)
+            h = torch.gru_cell(x[:, 0], h0, w["weight_ih_l0"], w["weight_hh_l0"], w["bias_ih_l0"], w["bias_hh_l0"])
+            return h[:, None], h
+        # inference on sequences (relabeling): torch's fused forward is the fastest
         args = (x,) if h0 is None else (x, h0.unsqueeze(0))
         out, h = functional_call(self._gru, w, args)
         return out, h.squeeze(0)
