@@ -316,3 +316,54 @@ def test_batched_mujoco_env_rejects_bad_input():
     batch.reset()
     with pytest.raises(ValueError, match=r"actions have shape \(2, 5\), expected \(2, 6\)"):
         batch.step(np.zeros((2, 5)))
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_mujoco_still_returns_by_simulation():
+    vel = make_env("cheetah-vel")
+    for task in vel.sample_tasks(3, "test", 0):
+        # the cheetah settles and stands: -|0 - v*| per step, a little more while it settles
+        assert vel.still_return(task) == pytest.approx(-200 * task.target[0], rel=0.02)
+    ant = make_env("ant-goal")
+    ant.reset(seed=5)
+    before = ant.get_sim_state()
+    task = ant.sample_tasks(1, "ood", 0)[0]
+    still = ant.still_return(task)
+    # the unpowered ant settles a few tenths away from the origin: about -200 |goal|_1
+    assert still == pytest.approx(-200 * np.abs(task.target).sum(), rel=0.15)
+    assert ant.still_return(task) == still and np.array_equal(ant.get_sim_state(), before)  # cached, env untouched
+    assert ant.oracle_return(task) is None  # no ant oracle cached: returns only
+
+
+def test_cached_oracle_returns_interpolate_along_the_target(tmp_path):
+    from stable_metarl.envs.mujoco_references import interpolated_oracle_return, oracle_curve
+
+    path = tmp_path / "oracle.json"
+    path.write_text('{"cheetah-vel": {"targets": [2.0, 0.0, 4.0], "returns": [-40.0, -10.0, -100.0]}}')
+    assert oracle_curve("cheetah-vel", path)[0].tolist() == [0.0, 2.0, 4.0]
+    assert interpolated_oracle_return("cheetah-vel", np.array([1.0]), path) == pytest.approx(-25.0)
+    assert interpolated_oracle_return("cheetah-vel", np.array([5.0]), path) == pytest.approx(-100.0)
+    assert interpolated_oracle_return("cheetah-dir", np.array([1.0]), path) is None
+    with pytest.raises(ValueError, match="1-D target"):
+        interpolated_oracle_return("cheetah-vel", np.array([1.0, 2.0]), path)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_mujoco_scores_are_normalised_once_an_oracle_is_cached(monkeypatch):
+    import torch
+
+    from stable_metarl.collection import Rollout
+    from stable_metarl.envs import mujoco_tasks
+    from stable_metarl.eval.evaluator import rollout_results
+
+    env = make_env("cheetah-vel")
+    tasks = env.sample_tasks(2, "test", 0)
+    stills = [env.still_return(t) for t in tasks]
+    H = env.horizon
+    rew = torch.tensor([[stills[0] / H] * H, [0.5 * stills[1] / H] * H])  # still, and halfway to 0
+    zeros = torch.zeros(2, H, 18)
+    ro = Rollout(zeros, torch.zeros(2, H, 6), rew, zeros, None, None, None, None, None, None)
+    assert np.isnan(rollout_results(env, tasks, ro)["scores"]).all()  # no oracle cached: returns only
+    monkeypatch.setattr(mujoco_tasks, "interpolated_oracle_return", lambda name, target: 0.0)
+    scores = rollout_results(env, tasks, ro)["scores"]
+    assert scores == pytest.approx([0.0, 0.5], abs=1e-4)

@@ -20,6 +20,7 @@ from gymnasium import spaces
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
+from stable_metarl.envs.mujoco_references import interpolated_oracle_return, simulated_still_return
 from stable_metarl.envs.task import EnvSymmetry, Task, TaskHolder, split_rng
 from stable_metarl.symmetry import Representation, dihedral, trivial_group
 
@@ -43,6 +44,23 @@ class _MetaMujoco(TaskHolder):
     #: whether the reward reads ``data.cfrc_ext`` (the steps then run mj_rnePostConstraint, as
     #: Gymnasium's do_simulation does)
     reads_contact_forces: bool = False
+    #: the key of this task's cached oracle returns (envs/mujoco_references.py); None: none cached
+    reference_name: str | None = None
+
+    def oracle_return(self, task: Task) -> float | None:
+        """The cached goal-told oracle's return on ``task``, or None (scores are then NaN and the
+        suite aggregates returns)."""
+        if self.reference_name is None:
+            return None
+        return interpolated_oracle_return(self.reference_name, task.target)
+
+    def still_return(self, task: Task) -> float:
+        """Return of the zero action, by simulation (cached per task)."""
+        cache = self.__dict__.setdefault("_still_returns", {})
+        key = (task.family, tuple(np.asarray(task.target, dtype=np.float64).ravel()))
+        if key not in cache:
+            cache[key] = simulated_still_return(type(self), self.horizon, task)
+        return cache[key]
 
     def _init_meta(self, horizon: int) -> None:
         self.horizon = int(horizon)
@@ -134,6 +152,7 @@ class CheetahVel(CheetahMeta):
     """Target velocity v in [0, 3] (OOD: (3, 4]); reward -|v_x - v| - 0.05 |a|^2."""
 
     family_names = ("velocity",)
+    reference_name = "cheetah-vel"
 
     def sample_tasks(self, n, split, seed):
         rng = split_rng(seed, split)
@@ -152,6 +171,7 @@ class CheetahDir(CheetahMeta):
     """Run forward (+1) or backward (-1); reward dir * v_x - 0.05 |a|^2. No OOD side exists."""
 
     family_names = ("direction",)
+    reference_name = "cheetah-dir"
 
     def sample_tasks(self, n, split, seed):
         rng = split_rng(seed, split)

@@ -36,13 +36,14 @@ def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool)
 
 
 def rollout_results(env, tasks, ro: Rollout) -> dict:
-    """Mean return, normalised scores (NaN without a closed-form oracle), final distance to the
+    """Mean return, normalised scores (NaN without an oracle's return), final distance to the
     (last) target, and the share of episodes that left the origin in their first 10 steps."""
     returns = ro.returns.cpu().numpy().astype(np.float64)
-    if hasattr(env, "oracle_return"):
-        refs = [(env.oracle_return(t), env.still_return(t)) for t in tasks]
+    oracles = [env.oracle_return(t) for t in tasks] if hasattr(env, "oracle_return") else [None]
+    if all(o is not None for o in oracles):
+        refs = [(o, env.still_return(t)) for o, t in zip(oracles, tasks, strict=True)]
         scores = np.array([normalized_score(r, o, s) for r, (o, s) in zip(returns, refs, strict=True)])
-    else:  # MuJoCo tasks have no closed-form oracle: returns only
+    else:  # a MuJoCo task without a cached oracle: returns only
         scores = np.full(len(tasks), np.nan)
     targets = np.array([np.asarray(getattr(t, "tasks", [t])[-1].target) for t in tasks])
     final_x = ro.next_obs[:, -1, : targets.shape[1]].cpu().numpy()  # toy envs and ant: position first

@@ -1,0 +1,64 @@
+"""Cache a trained goal-told oracle's returns on a grid of targets as a MuJoCo task's reference.
+
+The oracle run (``train.policy_input=oracle``) is loaded from its last checkpoint and evaluated
+deterministically on ``--points`` targets spanning the task's training and OOD range; the
+returns go to ``src/stable_metarl/envs/mujoco_oracle_returns.json`` (other tasks' entries kept),
+with the run and the command, and from then on every evaluation of that task reports normalised
+scores (envs/mujoco_references.py).
+
+    python benchmarks/mujoco_oracle_reference.py RUN_DIR [--points 41]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from stable_metarl.algorithms.runner import load_experiment
+from stable_metarl.envs import Task
+from stable_metarl.envs.mujoco_references import ORACLE_FILE
+from stable_metarl.eval.evaluator import evaluate
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
+
+#: the targets each task's reference covers: its training range and its OOD side
+GRIDS = {
+    "cheetah-vel": lambda n: [Task(0, np.array([v]), "velocity") for v in np.linspace(0.0, 4.0, n)],
+    "cheetah-dir": lambda n: [Task(0, np.array([d]), "direction") for d in (-1.0, 1.0)],
+}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--points", type=int, default=41)
+    args = parser.parse_args(argv)
+    exp = load_experiment(args.run_dir, device="cpu")
+    cfg = exp.cfg
+    if cfg.train.policy_input != "oracle":
+        parser.error(f"{args.run_dir}: train.policy_input={cfg.train.policy_input!r}, expected 'oracle'")
+    if cfg.env.name not in GRIDS:
+        parser.error(f"{args.run_dir}: env {cfg.env.name!r} has no reference grid; expected one of {sorted(GRIDS)}")
+    tasks = GRIDS[cfg.env.name](args.points)
+    results, _ = evaluate(exp.agent, exp.env, {"grid": tasks}, stochastic_first_action=False)
+    table = json.loads(ORACLE_FILE.read_text()) if ORACLE_FILE.exists() else {}
+    table[cfg.env.name] = {
+        "targets": [float(t.target[0]) for t in tasks],
+        "returns": results["grid"]["returns"],
+        "run_dir": args.run_dir.name,
+        "seed": cfg.train.seed,
+        "env_steps": exp.env_steps,
+        "command": "python benchmarks/mujoco_oracle_reference.py RUN_DIR",
+    }
+    atomic_write_text(ORACLE_FILE, strict_dumps(table, indent=2) + "\n")
+    print(f"{cfg.env.name}: oracle returns at {len(tasks)} targets ({exp.env_steps} env steps) -> {ORACLE_FILE}")
+    for t, r in zip(tasks, results["grid"]["returns"], strict=True):
+        print(f"  target {t.target[0]:6.2f}: {r:9.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

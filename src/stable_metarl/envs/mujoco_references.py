@@ -1,0 +1,65 @@
+"""Reference returns of the MuJoCo meta-tasks, so that their scores are normalised like the toy ones.
+
+- Standing still: the return of the zero action from the env's seed-0 reset, by simulation.
+- The oracle: a goal-told SAC agent trained once (``benchmarks/mujoco_oracle_reference.py``). Its
+  returns on a grid of targets are cached in ``mujoco_oracle_returns.json`` beside this file, with
+  the command and run that made them; a task's oracle return is interpolated along its target.
+  Only tasks with a one-dimensional target (cheetah-vel, cheetah-dir) have one so far; the others
+  report returns only (``oracle_return`` is None).
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cache, lru_cache
+from pathlib import Path
+
+import numpy as np
+
+ORACLE_FILE = Path(__file__).with_name("mujoco_oracle_returns.json")
+
+
+@cache
+def _oracle_table(path: Path = ORACLE_FILE) -> dict:
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def oracle_curve(env_name: str, path: Path = ORACLE_FILE) -> tuple[np.ndarray, np.ndarray] | None:
+    """(targets, oracle returns), sorted by target, or None where no oracle is cached."""
+    entry = _oracle_table(path).get(env_name)
+    if entry is None:
+        return None
+    targets, returns = np.asarray(entry["targets"], dtype=np.float64), np.asarray(entry["returns"], dtype=np.float64)
+    order = np.argsort(targets)
+    return targets[order], returns[order]
+
+
+def interpolated_oracle_return(env_name: str, target: np.ndarray, path: Path = ORACLE_FILE) -> float | None:
+    """The cached oracle's return at a one-dimensional ``target`` (linear between grid points,
+    the nearest end beyond them), or None."""
+    curve = oracle_curve(env_name, path)
+    if curve is None:
+        return None
+    target = np.asarray(target, dtype=np.float64).ravel()
+    if target.size != 1:
+        raise ValueError(f"{env_name}: the cached oracle is indexed by a 1-D target, got shape {target.shape}")
+    return float(np.interp(target[0], *curve))
+
+
+def simulated_still_return(env_cls, horizon: int, task) -> float:
+    """Return of the zero action over one episode of ``task`` from the seed-0 reset."""
+    env = _scratch_env(env_cls, horizon)
+    env.reset(seed=0, options={"task": task})
+    total, done = 0.0, False
+    zero = np.zeros(env.action_space.shape)
+    while not done:
+        _, reward, terminated, truncated, _ = env.step(zero)
+        total += reward
+        done = terminated or truncated
+    return total
+
+
+@lru_cache(maxsize=8)
+def _scratch_env(env_cls, horizon: int):
+    """One instance per class for reference rollouts, so that an env's own state is never touched."""
+    return env_cls(horizon=horizon)
