@@ -17,6 +17,8 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 
+from stable_metarl.envs.looped import LoopedBatchEnv
+
 
 def available_cpus() -> int:
     """CPUs this process may run on (a worker pinned with taskset gets 1)."""
@@ -26,9 +28,10 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
-class BatchedMujocoEnv:
+class BatchedMujocoEnv(LoopedBatchEnv):
     """``num_envs`` instances of ``env_cls`` (built with ``env_kwargs``); ``threads`` simulate them
-    (None: the CPUs this process may run on, at most one per env).
+    (None: the CPUs this process may run on, at most one per env). Tasks and resets are the
+    loop's; only the step differs.
 
     One thread by default: a thread pays off only where the physics outweighs the Python around
     it. At 20 envs with the agent's inference, one thread collected at 1.27x the loop's rate on
@@ -40,40 +43,20 @@ class BatchedMujocoEnv:
             raise ValueError(f"num_envs={num_envs!r}: expected an integer >= 1")
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"threads={threads!r}: expected an integer >= 1, or None for the available CPUs")
-        self.envs = [env_cls(**env_kwargs) for _ in range(num_envs)]
-        self.num_envs = num_envs
-        first = self.envs[0]
-        self.horizon = first.horizon
-        self.observation_space, self.action_space = first.observation_space, first.action_space
-        self._action_dim = first.model.nu
+        super().__init__(env_cls, num_envs, **env_kwargs)
+        self._action_dim = self.envs[0].model.nu
         self.threads = min(num_envs, threads if threads is not None else available_cpus())
         # env k is simulated by thread k % threads: contiguous work per thread, same order always
         self._shares = [list(range(k, num_envs, self.threads)) for k in range(self.threads)]
         self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
-        self.t = 0
-        self._seed = 0
 
     def set_tasks(self, tasks) -> None:
-        if len(tasks) != self.num_envs:
-            raise ValueError(f"set_tasks: got {len(tasks)} tasks for num_envs={self.num_envs}")
-        for env, task in zip(self.envs, tasks, strict=True):
-            env.set_task(task)
-        self.tasks = list(tasks)
+        super().set_tasks(tasks)
         self._targets = np.stack([np.asarray(t.target, dtype=np.float64) for t in self.tasks])
         self._families = np.array([t.family for t in self.tasks])
 
-    def reset(self) -> np.ndarray:
-        """Every env resets as a single one would, env i with seed (the batch's count) + i."""
-        self.t = 0
-        obs = [env.reset(seed=self._seed + i)[0] for i, env in enumerate(self.envs)]
-        self._seed += self.num_envs
-        return np.stack(obs)
-
     def active_targets(self) -> tuple[np.ndarray, np.ndarray]:
         return self._families.copy(), self._targets.copy()
-
-    def active_task_index(self) -> np.ndarray:
-        return np.zeros(self.num_envs, dtype=np.int64)
 
     def _simulate(self, share: list[int], actions: np.ndarray) -> None:
         post = self.envs[0].reads_contact_forces
