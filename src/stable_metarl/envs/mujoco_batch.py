@@ -1,11 +1,11 @@
 """B MuJoCo meta-envs stepped together, with the batched-env interface the collector uses.
 
-A loop of Gymnasium ``step`` calls spends most of its time in Python around the physics (action
-checks, info dicts, per-env reward code). Here each step sets every env's controls, runs
-``mj_step`` on each env's own ``MjData`` (on a thread pool: MuJoCo releases the GIL while it
-simulates) and computes observations and rewards for the whole batch in NumPy, with the env
-class's own ``batch_obs`` and ``batch_rewards``, the functions its single ``step`` calls. Each
-env keeps its simulator state between steps (the solver's warm start included), so the batch
+A loop of Gymnasium ``step`` calls spends about half its time in Python around the physics
+(action checks, info dicts, per-env reward code). Here each step sets every env's controls, runs
+``mj_step`` on each env's own ``MjData`` (optionally on a thread pool: MuJoCo releases the GIL
+while it simulates) and computes observations and rewards for the whole batch in NumPy, with the
+env class's own ``batch_obs`` and ``batch_rewards``, the functions its single ``step`` calls.
+Each env keeps its simulator state between steps (the solver's warm start included), so the batch
 produces exactly what a loop of single envs would (tests/test_envs.py).
 """
 
