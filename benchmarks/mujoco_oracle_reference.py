@@ -52,6 +52,7 @@ def main(argv=None) -> int:
         "seed": cfg.train.seed,
         "env_steps": exp.env_steps,
         "command": "python benchmarks/mujoco_oracle_reference.py RUN_DIR",
+        "config": cfg.to_dict(),  # the oracle run's whole config: how to train it again
     }
     atomic_write_text(ORACLE_FILE, strict_dumps(table, indent=2) + "\n")
     print(f"{cfg.env.name}: oracle returns at {len(tasks)} targets ({exp.env_steps} env steps) -> {ORACLE_FILE}")

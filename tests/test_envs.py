@@ -363,7 +363,22 @@ def test_mujoco_scores_are_normalised_once_an_oracle_is_cached(monkeypatch):
     rew = torch.tensor([[stills[0] / H] * H, [0.5 * stills[1] / H] * H])  # still, and halfway to 0
     zeros = torch.zeros(2, H, 18)
     ro = Rollout(zeros, torch.zeros(2, H, 6), rew, zeros, None, None, None, None, None, None)
+    monkeypatch.setattr(mujoco_tasks, "interpolated_oracle_return", lambda name, target: None)
     assert np.isnan(rollout_results(env, tasks, ro)["scores"]).all()  # no oracle cached: returns only
     monkeypatch.setattr(mujoco_tasks, "interpolated_oracle_return", lambda name, target: 0.0)
     scores = rollout_results(env, tasks, ro)["scores"]
-    assert scores == pytest.approx([0.0, 0.5], abs=1e-4)
+    # one range for the split: each task's gain over standing still / (mean oracle - mean still)
+    assert scores == pytest.approx([0.0, -0.5 * stills[1] / -np.mean(stills)], abs=1e-4)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_the_cached_cheetah_vel_oracle_beats_standing_still_on_every_target():
+    from stable_metarl.envs import Task
+    from stable_metarl.envs.mujoco_references import oracle_curve
+
+    targets, returns = oracle_curve("cheetah-vel")
+    assert targets[0] == 0.0 and targets[-1] == 4.0  # the training range and the OOD side
+    env = make_env("cheetah-vel")
+    for v, r in zip(targets[1::5], returns[1::5], strict=True):
+        task = Task(0, np.array([v]), "velocity")
+        assert r > env.still_return(task) and env.oracle_return(task) == pytest.approx(r)

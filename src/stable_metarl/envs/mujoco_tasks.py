@@ -46,6 +46,8 @@ class _MetaMujoco(TaskHolder):
     reads_contact_forces: bool = False
     #: the key of this task's cached oracle returns (envs/mujoco_references.py); None: none cached
     reference_name: str | None = None
+    #: scores divide by the split's mean oracle-minus-still range, not each task's (the evaluator)
+    score_range = "split"
 
     def oracle_return(self, task: Task) -> float | None:
         """The cached goal-told oracle's return on ``task``, or None (scores are then NaN and the

@@ -41,8 +41,15 @@ def rollout_results(env, tasks, ro: Rollout) -> dict:
     returns = ro.returns.cpu().numpy().astype(np.float64)
     oracles = [env.oracle_return(t) for t in tasks] if hasattr(env, "oracle_return") else [None]
     if all(o is not None for o in oracles):
-        refs = [(o, env.still_return(t)) for o, t in zip(oracles, tasks, strict=True)]
-        scores = np.array([normalized_score(r, o, s) for r, (o, s) in zip(returns, refs, strict=True)])
+        stills = np.array([env.still_return(t) for t in tasks])
+        if getattr(env, "score_range", "task") == "split":
+            # one range for every task of the split (MuJoCo): a trained oracle is no better than
+            # standing still where that is nearly optimal (cheetah-vel's v* near 0), and a range
+            # of its own would divide by about zero there
+            span = float(np.mean(oracles) - stills.mean())
+            scores = (returns - stills) / span if abs(span) > 1e-12 else np.zeros(len(tasks))
+        else:
+            scores = np.array([normalized_score(r, o, s) for r, o, s in zip(returns, oracles, stills, strict=True)])
     else:  # a MuJoCo task without a cached oracle: returns only
         scores = np.full(len(tasks), np.nan)
     targets = np.array([np.asarray(getattr(t, "tasks", [t])[-1].target) for t in tasks])
