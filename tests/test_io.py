@@ -47,15 +47,15 @@ def test_atomic_writes_get_the_mode_a_plain_open_would(tmp_path):
 
 
 def test_every_json_file_of_a_fresh_run_and_of_the_committed_results_is_strict(tmp_path, capsys):
-    """A MuJoCo run has no normalised score (NaN in memory): its files must still parse strictly,
-    and so must its eval output and every committed result."""
+    """A MuJoCo run without a cached oracle has no normalised score (NaN in memory): its files
+    must still parse strictly, and so must its eval output and every committed result."""
     from pathlib import Path
 
     from stable_metarl.algorithms.runner import train
     from stable_metarl.cli import main
     from tiny_config import tiny_config
 
-    cfg = tiny_config(**{"env.name": "cheetah-vel", "env.group": "trivial", "encoder.num_clusters": 2})
+    cfg = tiny_config(**{"env.name": "cheetah-multi", "env.group": "trivial", "encoder.num_clusters": 2})
     run = tmp_path / "run"
     train(cfg.validate(), run, progress=False)
     summary = _strict_loads((run / "summary.json").read_text())

@@ -252,7 +252,8 @@ def test_stability_leaves_out_seeds_that_never_solved_the_split():
 
 
 def test_envs_without_an_oracle_aggregate_their_returns():
-    """cheetah-vel's scores are NaN (no oracle): the IQM and CI are of the per-task returns."""
+    """Scores that are NaN (a MuJoCo task without a cached oracle): the IQM and CI are of the
+    per-task returns."""
     nan = float("nan")
     rng = np.random.default_rng(0)
 
