@@ -4,8 +4,8 @@
 - The oracle: a goal-told SAC agent trained once (``benchmarks/mujoco_oracle_reference.py``). Its
   returns on a grid of targets are cached in ``mujoco_oracle_returns.json`` beside this file, with
   the command and run that made them; a task's oracle return is interpolated along its target.
-  Only tasks with a one-dimensional target (cheetah-vel, cheetah-dir) have one so far; the others
-  report returns only (``oracle_return`` is None).
+  cheetah-vel and cheetah-dir (one-dimensional targets) have one; the others report returns only
+  (``oracle_return`` is None).
 """
 
 from __future__ import annotations
