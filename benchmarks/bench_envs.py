@@ -25,7 +25,7 @@ import numpy as np
 
 import stable_metarl  # noqa: F401  (registers the envs)
 from stable_metarl.envs import Toy1D
-from stable_metarl.utils.io import strict_dumps
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 RESULTS = Path(__file__).parent / "results" / "envs.json"
 
@@ -130,10 +130,7 @@ def main(argv=None) -> int:
     else:
         collection = {name: mujoco_collection(name, 20, args.repeats) for name in ("cheetah-vel", "ant-goal")}
     out = {"repeats": args.repeats, "cpu_count": os.cpu_count(), **toy, "mujoco_collection": collection}
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    tmp = RESULTS.with_suffix(".tmp")
-    tmp.write_text(strict_dumps(out, indent=2))
-    os.replace(tmp, RESULTS)
+    atomic_write_text(RESULTS, strict_dumps(out, indent=2))
     print("| B | batched steps/s | SyncVectorEnv steps/s | ratio |")
     print("|---|---|---|---|")
     for r in out.get("rows", []):

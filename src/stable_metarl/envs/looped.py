@@ -11,8 +11,8 @@ import numpy as np
 
 class LoopedBatchEnv:
     def __init__(self, env_cls, num_envs: int, **kwargs) -> None:
-        if num_envs < 1:
-            raise ValueError(f"num_envs={num_envs}: expected >= 1")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs={num_envs!r}: expected an integer >= 1")
         self.envs = [env_cls(**kwargs) for _ in range(num_envs)]
         self.num_envs = num_envs
         self.horizon = self.envs[0].horizon

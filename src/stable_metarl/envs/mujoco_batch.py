@@ -1,6 +1,6 @@
 """B MuJoCo meta-envs stepped together, with the batched-env interface the collector uses.
 
-A loop of Gymnasium ``step`` calls spends about half its time in Python around the physics
+A loop of Gymnasium ``step`` calls spends part of its time in Python around the physics
 (action checks, info dicts, per-env reward code). Here each step sets every env's controls, runs
 ``mj_step`` on each env's own ``MjData`` (optionally on a thread pool: MuJoCo releases the GIL
 while it simulates) and computes observations and rewards for the whole batch in NumPy, with the
@@ -39,8 +39,6 @@ class BatchedMujocoEnv(LoopedBatchEnv):
     (benchmarks/results/envs.json); the inference takes most of a step."""
 
     def __init__(self, env_cls, num_envs: int, *, threads: int | None = 1, **env_kwargs) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-            raise ValueError(f"num_envs={num_envs!r}: expected an integer >= 1")
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise ValueError(f"threads={threads!r}: expected an integer >= 1, or None for the available CPUs")
         super().__init__(env_cls, num_envs, **env_kwargs)
@@ -54,9 +52,6 @@ class BatchedMujocoEnv(LoopedBatchEnv):
         super().set_tasks(tasks)
         self._targets = np.stack([np.asarray(t.target, dtype=np.float64) for t in self.tasks])
         self._families = np.array([t.family for t in self.tasks])
-
-    def active_targets(self) -> tuple[np.ndarray, np.ndarray]:
-        return self._families.copy(), self._targets.copy()
 
     def _simulate(self, share: list[int], actions: np.ndarray) -> None:
         post = self.envs[0].reads_contact_forces

@@ -58,14 +58,14 @@ class _MetaMujoco(TaskHolder):
 
     def still_return(self, task: Task) -> float:
         """Return of the zero action, by simulation (cached per task)."""
-        cache = self.__dict__.setdefault("_still_returns", {})
         key = (task.family, tuple(np.asarray(task.target, dtype=np.float64).ravel()))
-        if key not in cache:
-            cache[key] = simulated_still_return(type(self), self.horizon, task)
-        return cache[key]
+        if key not in self._still_returns:
+            self._still_returns[key] = simulated_still_return(type(self), self.horizon, task)
+        return self._still_returns[key]
 
     def _init_meta(self, horizon: int) -> None:
         self.horizon = int(horizon)
+        self._still_returns: dict[tuple, float] = {}
         self._t = 0
         self._task = self.sample_tasks(1, "train", 0)[0]
 

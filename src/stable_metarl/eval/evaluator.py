@@ -39,8 +39,8 @@ def rollout_results(env, tasks, ro: Rollout) -> dict:
     """Mean return, normalised scores (NaN without an oracle's return), final distance to the
     (last) target, and the share of episodes that left the origin in their first 10 steps."""
     returns = ro.returns.cpu().numpy().astype(np.float64)
-    oracles = [env.oracle_return(t) for t in tasks] if hasattr(env, "oracle_return") else [None]
-    if all(o is not None for o in oracles):
+    oracles = [env.oracle_return(t) for t in tasks] if hasattr(env, "oracle_return") else None
+    if oracles is not None and None not in oracles:
         stills = np.array([env.still_return(t) for t in tasks])
         if getattr(env, "score_range", "task") == "split":
             # one range for every task of the split (MuJoCo): a trained oracle is no better than

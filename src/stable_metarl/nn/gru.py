@@ -48,7 +48,7 @@ class EquivariantGRU(nn.Module):
             return out, out[:, -1]
         if x.shape[1] == 1 and h0 is not None:
             # one step while acting: the cell op gives nn.GRU's numbers bit for bit, without the
-            # cost of a functional call (about 0.2 ms a step at 20 envs)
+            # overhead of a functional call on every step
             h = torch.gru_cell(x[:, 0], h0, w["weight_ih_l0"], w["weight_hh_l0"], w["bias_ih_l0"], w["bias_hh_l0"])
             return h[:, None], h
         # inference on sequences (relabeling): torch's fused forward is the fastest

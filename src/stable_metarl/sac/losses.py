@@ -66,7 +66,7 @@ def alpha_loss(log_alpha: torch.Tensor, logp: torch.Tensor, target_entropy: floa
 @torch.no_grad()
 def polyak_update(source: torch.nn.Module, target: torch.nn.Module, tau: float) -> None:
     """theta_targ <- tau theta + (1 - tau) theta_targ, as one foreach call (the same values as a
-    lerp_ per parameter, a ninth of the time)."""
+    lerp_ per parameter, without a Python loop over them)."""
     src, dst = list(source.parameters()), list(target.parameters())
     if len(src) != len(dst):
         raise ValueError(f"polyak_update: {len(src)} source parameters against {len(dst)} target ones")
