@@ -64,6 +64,7 @@ class EncoderConfig:
     prior_range: float = 4.0  #: base prior means lie on a grid in [0, prior_range] along the diagonal
     learn_prior: bool = False  #: learn the base prior means and log-stds by the ELBO
     reward_loss_scale: float = 1.0  #: states and rewards are multiplied by this inside the squared errors
+    state_loss_weight: float = 1.0  #: weight of the state decoder's error in the ELBO (0: rewards alone inform z)
 
 
 @dataclass
@@ -267,6 +268,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "encoder.prior_sigma": (0, 1e6, True, False),
     "encoder.prior_range": (0, 1e6, False, False),
     "encoder.reward_loss_scale": (0, 1e6, True, False),
+    "encoder.state_loss_weight": (0, 1e6, False, False),
     "sac.hidden": (1, 65536, False, False),
     "sac.layers": (1, 64, False, False),
     "sac.lr": (0, 1, True, False),

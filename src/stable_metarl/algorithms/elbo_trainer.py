@@ -57,6 +57,7 @@ class ElboTrainer:
             scale=cfg.reward_loss_scale,
             objective=cfg.objective,
             symlog_rewards=cfg.symlog_rewards,
+            state_weight=cfg.state_loss_weight,
         )
         check_finite("elbo/loss", loss)
         self.opt.zero_grad(set_to_none=True)

@@ -53,12 +53,16 @@ def elbo_loss(
     noise: torch.Tensor | None = None,
     objective: str = "elbo",
     symlog_rewards: bool = False,
+    state_weight: float = 1.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Returns the mean loss over the batch and diagnostics.
 
     ``scale`` multiplies states and rewards before the squared errors (keeps Toy1D's rewards of
     up to 25 from dominating the KL terms). ``noise`` (B, C, K, n) fixes the reparameterisation.
     ``symlog_rewards``: the reward decoder's target is sign(r) log(1 + |r|) (``symlog``).
+    ``state_weight`` multiplies the state decoder's squared error: where the tasks differ only in
+    their rewards (cheetah-vel), the next state says nothing about the task, and its large error
+    would otherwise decide the mixture's responsibilities and what z encodes.
     """
     B, C, K, n = posterior.means.shape
     eps = torch.randn_like(posterior.means) if noise is None else noise
@@ -72,9 +76,11 @@ def elbo_loss(
     z_in = z[:, :, :, None, :].expand(B, C, K, D, n)
     pred_s, pred_r = decoder(s, a, c_in, z_in)
     r_target = symlog(targets.r) if symlog_rewards else targets.r
-    err = 0.5 * ((scale * (pred_s - s_next)) ** 2).sum(-1) + 0.5 * (scale * (pred_r - expand(r_target))) ** 2
-    mask = targets.mask[:, None, None, :].to(err.dtype)
-    dec = (err * mask).sum(-1) / mask.sum(-1).clamp_min(1.0)  # (B, C, K)
+    state_err = 0.5 * ((scale * (pred_s - s_next)) ** 2).sum(-1)
+    reward_err = 0.5 * (scale * (pred_r - expand(r_target))) ** 2
+    mask = targets.mask[:, None, None, :].to(state_err.dtype)
+    masked_mean = lambda e: (e * mask).sum(-1) / mask.sum(-1).clamp_min(1.0)  # noqa: E731  (B, C, K)
+    dec = masked_mean(state_weight * state_err + reward_err)
     kl_z = gaussian_kl(posterior.means, posterior.vars, prior_means[None], prior_vars[None])  # (B, C, K)
     per_component = dec + alpha_kl * kl_z  # (B, C, K)
     elbo_term = (posterior.probs * per_component).sum((-1, -2))
@@ -106,6 +112,8 @@ def elbo_loss(
     stats = {
         "elbo/loss": loss.item(),
         "elbo/reconstruction": (posterior.probs * dec).sum((-1, -2)).mean().item(),
+        "elbo/state_error": (posterior.probs * masked_mean(state_err)).sum((-1, -2)).mean().item(),
+        "elbo/reward_error": (posterior.probs * masked_mean(reward_err)).sum((-1, -2)).mean().item(),
         "elbo/kl_z": (posterior.probs * kl_z).sum((-1, -2)).mean().item(),
         "elbo/kl_cluster": kl_cat.mean().item(),
     }
