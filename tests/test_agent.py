@@ -242,9 +242,10 @@ def test_gaussian_kl_matches_monte_carlo():
     assert abs(mc - exact) / exact < 0.01
 
 
+@pytest.mark.parametrize("state_weight", [1.0, 0.25])
 @pytest.mark.parametrize("symlog_rewards", [False, True])
 @pytest.mark.parametrize("objective", ["elbo", "marginal", "both", "em"])
-def test_elbo_equals_brute_force_sum(objective, symlog_rewards):
+def test_elbo_equals_brute_force_sum(objective, symlog_rewards, state_weight):
     sp = spaces_for("toy1d-C2", channels=2)
     dec = TransitionDecoder(sp, 16).double()
     randomise(dec)
@@ -266,8 +267,8 @@ def test_elbo_equals_brute_force_sum(objective, symlog_rewards):
         torch.tensor([[1, 1, 0, 1]] * B, dtype=torch.bool),
     )
     noise = torch.randn(B, C, K, n, dtype=torch.float64)
-    loss, _ = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.3, beta_kl=0.7, scale=0.5, noise=noise, objective=objective,
-                        symlog_rewards=symlog_rewards)  # fmt: skip
+    loss, stats = elbo_loss(post, pm, pv, dec, tg, alpha_kl=0.3, beta_kl=0.7, scale=0.5, noise=noise,
+                            objective=objective, symlog_rewards=symlog_rewards, state_weight=state_weight)  # fmt: skip
     r_target = torch.sign(tg.r) * torch.log(1 + tg.r.abs()) if symlog_rewards else tg.r
     total = 0.0
     for b in range(B):
@@ -282,7 +283,8 @@ def test_elbo_equals_brute_force_sum(objective, symlog_rewards):
                     onehot = torch.nn.functional.one_hot(torch.tensor(c), C).double()
                     ps, pr = dec(tg.s[b, d], tg.a[b, d], onehot, z)
                     errs.append(
-                        0.5 * ((0.5 * (ps - tg.s_next[b, d])) ** 2).sum() + 0.5 * (0.5 * (pr - r_target[b, d])) ** 2
+                        state_weight * 0.5 * ((0.5 * (ps - tg.s_next[b, d])) ** 2).sum()
+                        + 0.5 * (0.5 * (pr - r_target[b, d])) ** 2
                     )
                 dec_loss = sum(errs) / len(errs)
                 kl = gaussian_kl(post.means[b, c, k], post.vars[b, c, k], pm[c, k], pv[c, k])
@@ -298,6 +300,9 @@ def test_elbo_equals_brute_force_sum(objective, symlog_rewards):
         p = post.probs[b].flatten()
         total = total + 0.7 * (p * p.log()).sum() + 0.7 * np.log(C * K)
     assert torch.allclose(loss, total / B, atol=1e-10)
+    # the logged errors are the unweighted parts of the reconstruction
+    weighted = state_weight * stats["elbo/state_error"] + stats["elbo/reward_error"]
+    assert abs(weighted - stats["elbo/reconstruction"]) < 1e-9 * max(1.0, stats["elbo/reconstruction"])
     assert categorical_kl_to_uniform(torch.full((1, 2, 4), 1 / 8, dtype=torch.float64)).abs().item() < 1e-12
 
 

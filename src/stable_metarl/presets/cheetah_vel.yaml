@@ -1,7 +1,9 @@
-# Half-cheetah target velocity on a short budget (13 epochs x 20 tasks x 200 steps = 52 k env
-# steps): a check that the pipeline runs on MuJoCo, far from the reference's millions of steps;
-# no method learns a gait at this budget, the oracle included (docs/findings.md).
+# Half-cheetah target velocity, v* in [0, 3] for training and test, (3, 4] OOD, to 300 k env
+# steps (75 epochs x 20 tasks x 200 steps), the budget at which the logged CEMRL runs pass -35.
 # HalfCheetah has no symmetry: STABLE is the TIGR-style agent here.
+# encoder.state_loss_weight 0.01: cheetah-vel's tasks differ only in their rewards, and at weight 1
+# the state decoder's error (about 13 against the reward's 0.3) decided what z encoded: the
+# posterior carried no v* and the return stayed near -200 (docs/findings.md).
 env:
   name: cheetah-vel
 encoder:
@@ -11,13 +13,11 @@ encoder:
   reward_change_scale: 0.0
   reward_gradient_scale: 0.0
   lr: 1.0e-3
+  state_loss_weight: 0.01
 sac:
   gamma: 0.99
 train:
-  epochs: 13
+  epochs: 75
   initial_epochs: 2
   warmup_actions: policy
-  initial_recon_steps: 0
-  recon_steps: 128
-  policy_steps: 1024
-  eval_interval: 1
+  eval_interval: 5
