@@ -38,6 +38,7 @@ BAD_OVERRIDES = [
     (["sac.lr=0"], "sac.lr=0"),
     (["sac.lr=nan"], "sac.lr=nan"),
     (["sac.lr=.inf"], "sac.lr=inf"),
+    (["encoder.state_loss_weight=-0.5"], "encoder.state_loss_weight=-0.5"),
     (["sac.batch_size=0"], "sac.batch_size=0"),
     (["sac.target_entropy_factor=1e9"], "sac.target_entropy_factor"),
     (["encoder.lr=-1"], "encoder.lr=-1"),

@@ -279,6 +279,7 @@ def test_envs_without_an_oracle_aggregate_their_returns():
     assert env["declared_group_order"] == 1 and "STABLE here is the TIGR-style agent: the same computation" in md
     assert declared_group_order("toy1d") == 2 and declared_group_order("toy2d-c4") == 4
     assert "test return IQM" in md and f"{agg['iqm']:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]" in md
+    assert "cheetah-vel: undiscounted episode returns" in md
 
 
 def test_ood_comparison_needs_non_overlapping_intervals():
