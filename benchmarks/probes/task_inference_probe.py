@@ -5,6 +5,10 @@ steps it prints the state and reward decoders' errors and, after t steps of ever
 how much of the task parameter (cheetah-vel's v*, Toy1D's goal) a read-out of the posterior
 explains: R^2 on held-out tasks of a nearest-neighbour fit on (q, q*mean) per mixture component,
 trained on the other half of the tasks. 1: the posterior names the task; 0 or below: nothing.
+The read-out needs many episodes per mixture component: with a symmetry group's orbit of
+components (Toy2D's four) and a warm-up buffer of 100 episodes it reads nothing even where the
+reconstruction is good, so there a low R^2 is no evidence (decode the goal instead, as
+``toy2d_goal_precision.py`` does).
 
     python benchmarks/probes/task_inference_probe.py PRESET [key=value ...] [--steps 1200] [--every 200] [--out FILE]
 """

@@ -1,0 +1,78 @@
+"""Is a Toy2D run short of the oracle because of its encoder or its policy? Per evaluation task of
+the last checkpoint: the goal, the decoded goal (where the reward decoder, given the most likely
+component's mean after the whole episode, predicts the highest reward for standing still), and
+where the agent stays over the last 50 steps. Decoded-goal error close to the stay error: the
+encoder's precision limits the score; a small decoded error with a large stay error: the policy.
+
+    python benchmarks/probes/toy2d_goal_precision.py RUN_DIR [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stable_metarl.algorithms.runner import load_experiment
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
+
+#: the decoded goal is searched on this square grid (Toy2D's goals lie in the disc of radius 10)
+GRID_BOUND, GRID_POINTS = 12.0, 121
+
+
+@torch.no_grad()
+def decoded_goals_2d(agent, rollout) -> np.ndarray:
+    """(B, 2): the reward decoder's peak on a grid, for the most likely component after the episode."""
+    axis = torch.linspace(-GRID_BOUND, GRID_BOUND, GRID_POINTS)
+    grid = torch.stack(torch.meshgrid(axis, axis, indexing="ij"), -1).reshape(-1, 2)
+    probs, means = rollout.posterior_probs[:, -1], rollout.component_means[:, -1]  # (B, M), (B, M, 2)
+    best = probs.argmax(-1)
+    z = means[torch.arange(len(best)), best]
+    channel = torch.nn.functional.one_hot(best // agent.spaces.num_clusters, agent.spaces.num_channels).to(z)
+    out = []
+    for zb, cb in zip(z, channel, strict=True):
+        _, reward = agent.decoder(grid, torch.zeros_like(grid), cb.expand(len(grid), -1), zb.expand(len(grid), -1))
+        out.append(grid[reward.argmax()].numpy())
+    return np.array(out)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dir")
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args(argv)
+    exp = load_experiment(args.run_dir)
+    torch.manual_seed(0)  # the same evaluation noise at every call
+    results, rollouts = exp.evaluate()
+    record = {"run_dir": Path(args.run_dir).name, "grid_spacing": 2 * GRID_BOUND / (GRID_POINTS - 1)}
+    for split, ro in rollouts.items():
+        goals = np.array([np.asarray(t.target, dtype=np.float64) for t in exp.eval_tasks[split]])
+        decoded = decoded_goals_2d(exp.agent, ro)
+        stay = ro.next_obs[:, -50:, :2].cpu().numpy().mean(1)
+        dist = lambda a, b: np.linalg.norm(a - b, axis=1)  # noqa: E731
+        record[split] = {
+            "score": results[split]["score"],
+            "mean_decoded_goal_error": float(dist(decoded, goals).mean()),
+            "mean_stay_goal_distance": float(dist(stay, goals).mean()),
+            "mean_stay_decoded_distance": float(dist(stay, decoded).mean()),
+            "tasks": [
+                {"goal": g.tolist(), "decoded": d.tolist(), "stay": s.tolist(), "score": float(sc)}
+                for g, d, s, sc in zip(goals, decoded, stay, results[split]["scores"], strict=True)
+            ],
+        }
+        r = record[split]
+        print(
+            f"{split}: score {r['score']:.3f}  decoded goal {r['mean_decoded_goal_error']:.2f} from the goal, "
+            f"the agent {r['mean_stay_goal_distance']:.2f} from the goal and "
+            f"{r['mean_stay_decoded_distance']:.2f} from the decoded goal"
+        )
+    if args.out:
+        atomic_write_text(args.out, strict_dumps(record, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
