@@ -1,6 +1,7 @@
 """Our cheetah-vel test-return curves against the logged PEARL and CEMRL runs (the anchors).
 
-Each ``--curve LABEL=METRICS`` is a run's ``metrics.jsonl`` (or a copy of it); the anchors are the
+Each ``--curve LABEL=METRICS`` is a run's ``metrics.jsonl`` (or a copy of it) or a suite result
+(``benchmarks/results/suite/cheetah-vel/<method>/seed<S>.json``); the anchors are the
 CEMRL authors' logged runs (3 seeds each; docs/benchmarks.md), drawn as labelled points with the
 seeds' range.
 
@@ -41,6 +42,10 @@ ANCHORS = {
 
 
 def read_curve(path: Path) -> tuple[list[int], list[float]]:
+    """(env steps, test returns) of a run's ``metrics.jsonl`` or of a suite result (``seed<S>.json``)."""
+    if path.suffix == ".json":
+        result = json.loads(path.read_text())
+        return list(result["eval_env_steps"]), list(result["test"]["return_curve"])
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     evals = [r for r in rows if "eval/test_return" in r]
     return [r["env_steps"] for r in evals], [r["eval/test_return"] for r in evals]

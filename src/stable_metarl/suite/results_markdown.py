@@ -23,7 +23,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         "",
         f"Generated from `benchmarks/results/suite.json` by `{command}`; do not edit by hand.",
         "Scores are normalised (0 = standing still, 1 = the oracle that knows the task); cheetah-vel's",
-        "oracle is a goal-told agent trained once and cached (`docs/benchmarks.md`). IQM and 95 %",
+        "oracle is an agent told v*, trained once and cached (`docs/benchmarks.md`). IQM and 95 %",
         "stratified-bootstrap CIs are over seeds and evaluation tasks of the final policy; stability",
         "is the mean of the last 20 % of evaluations over the peak, median over seeds (min), over the",
         f"seeds whose peak reached {MIN_PEAK_FOR_STABILITY} (— if none: over a split never solved the",
@@ -67,7 +67,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         if measure == "return":
             lines.append("")
             lines.append(
-                f"{env}: undiscounted episode returns (made before its cached oracle; higher is better); "
+                f"{env}: undiscounted episode returns (no cached oracle to normalise by; higher is better); "
                 "stability is not defined for returns."
             )
         for name, row in rows.items():
