@@ -40,6 +40,17 @@ def channel_report(exp: StableExperiment, every: int = 10) -> str:
     return f"{fams}  separation {sep:.2f}"
 
 
+def warmup_experiment(preset: str, overrides: dict) -> StableExperiment:
+    """A preset's experiment after its warm-up epochs, which only collect (no ELBO step, no SAC
+    update): the fixed buffer the ELBO steps of a probe then run on."""
+    fixed = {"train.threads": 1, "train.recon_steps": 0, "train.policy_steps": 0, "train.initial_recon_steps": 0}
+    cfg = apply_overrides(load_preset(preset), {**fixed, **overrides}).validate()
+    exp = StableExperiment(cfg)
+    for _ in range(cfg.train.initial_epochs):
+        exp.run_epoch()
+    return exp
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("preset")
@@ -47,13 +58,8 @@ def main(argv=None) -> int:
     parser.add_argument("--steps", type=int, default=1200)
     parser.add_argument("--every", type=int, default=200)
     args = parser.parse_args(argv)
-    cfg = load_preset(args.preset)
-    # the warm-up epochs only collect; every ELBO step below runs on their fixed buffer
-    fixed = {"train.threads": 1, "train.recon_steps": 0, "train.policy_steps": 0}
-    cfg = apply_overrides(cfg, {**fixed, **parse_overrides(args.overrides)}).validate()
-    exp = StableExperiment(cfg)
-    for _ in range(cfg.train.initial_epochs):
-        exp.run_epoch()
+    exp = warmup_experiment(args.preset, parse_overrides(args.overrides))
+    cfg = exp.cfg
     t0 = time.perf_counter()
     for step in range(1, args.steps + 1):
         stats = exp.elbo.step(exp.replay)

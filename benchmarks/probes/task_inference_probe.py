@@ -22,9 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from elbo_fit import warmup_experiment  # a sibling probe (run as python benchmarks/probes/...)
 
 from stable_metarl.algorithms.stable import StableExperiment
-from stable_metarl.config import apply_overrides, load_preset, parse_overrides
+from stable_metarl.config import parse_overrides
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 #: steps of the episode after which the posterior is read
@@ -82,15 +83,8 @@ def main(argv=None) -> int:
     parser.add_argument("--every", type=int, default=200)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
-    cfg = load_preset(args.preset)
-    # the warm-up epochs only collect; every ELBO step below runs on their fixed buffer
-    fixed = {"train.threads": 1, "train.recon_steps": 0, "train.policy_steps": 0, "train.initial_recon_steps": 0}
     overrides = parse_overrides(args.overrides)
-    cfg = apply_overrides(cfg, {**fixed, **overrides}).validate()
-    torch.manual_seed(cfg.train.seed)
-    exp = StableExperiment(cfg)
-    for _ in range(cfg.train.initial_epochs):
-        exp.run_epoch()
+    exp = warmup_experiment(args.preset, overrides)  # every ELBO step below runs on its fixed buffer
     rows, t0 = [], time.perf_counter()
     for step in range(1, args.steps + 1):
         stats = exp.elbo.step(exp.replay)
