@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
-#: seeds per (env, method) that the suite's plan asks for: 5 on the toy envs, 2 on MuJoCo
+#: seeds per (env, method) that the suite's plan asks for: 5 on the toy envs, 3 on MuJoCo
 PLANNED_SEEDS: dict[str, int] = {
     "toy1d": 5,
     "toy2d": 5,
     "toy1d-multi": 5,
     "toy1d-nonstationary": 5,
-    "cheetah-vel": 2,
+    "cheetah-vel": 3,
+    "cheetah-dir": 3,
 }
 
 

@@ -122,6 +122,7 @@ ENVS: dict[str, str] = {
     "toy1d-multi": "toy1d_multi",
     "toy1d-nonstationary": "toy1d_nonstationary",
     "cheetah-vel": "cheetah_vel",
+    "cheetah-dir": "cheetah_dir",
 }
 
 
