@@ -39,6 +39,8 @@ BAD_OVERRIDES = [
     (["sac.lr=nan"], "sac.lr=nan"),
     (["sac.lr=.inf"], "sac.lr=inf"),
     (["encoder.state_loss_weight=-0.5"], "encoder.state_loss_weight=-0.5"),
+    (["encoder.lr_decay=0"], "encoder.lr_decay=0"),
+    (["encoder.lr_decay=1.5"], "encoder.lr_decay=1.5"),
     (["sac.batch_size=0"], "sac.batch_size=0"),
     (["sac.target_entropy_factor=1e9"], "sac.target_entropy_factor"),
     (["encoder.lr=-1"], "encoder.lr=-1"),

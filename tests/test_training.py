@@ -225,6 +225,26 @@ def test_initial_recon_steps_pretrain_the_encoder_once_before_the_first_update()
         StableExperiment(tiny_cfg(**{"train.initial_recon_steps": -1}))
 
 
+def test_encoder_lr_decays_geometrically_to_its_fraction_at_the_last_epoch():
+    exp = StableExperiment(tiny_cfg(**{"train.epochs": 5, "train.initial_epochs": 1, "encoder.lr_decay": 0.01}))
+    lr0 = exp.cfg.encoder.lr
+    seen = []
+    real = exp.elbo.step
+    exp.elbo.step = lambda replay: seen.append((exp.epoch, exp.elbo.opt.param_groups[0]["lr"])) or real(replay)
+    for _ in range(5):
+        exp.run_epoch()
+    per_epoch = dict(seen)
+    assert sorted(per_epoch) == [0, 1, 2, 3, 4]
+    for epoch, lr in per_epoch.items():
+        assert lr == pytest.approx(lr0 * 0.01 ** (epoch / 4), rel=1e-12)
+    assert per_epoch[4] == pytest.approx(lr0 / 100)
+    # the default keeps the lr constant
+    const = StableExperiment(tiny_cfg(**{"train.epochs": 3}))
+    const.run_epoch()
+    const.run_epoch()
+    assert const.elbo.opt.param_groups[0]["lr"] == const.cfg.encoder.lr
+
+
 def test_run_saved_before_a_default_changed_still_loads(tmp_path):
     cfg = tiny_cfg(**{"train.sample_confidence": False, "train.epochs": 1})
     train(cfg, tmp_path / "old", progress=False)

@@ -4,7 +4,11 @@ component's mean after the whole episode, predicts the highest reward for standi
 where the agent stays over the last 50 steps. Decoded-goal error close to the stay error: the
 encoder's precision limits the score; a small decoded error with a large stay error: the policy.
 
-    python benchmarks/probes/toy2d_goal_precision.py RUN_DIR [--out FILE]
+With ``--elbo-steps N`` it then takes N more ELBO steps on the run's replay (at ``--elbo-lr``, the
+run's encoder lr if not given), with the policy unchanged, and measures again: whether more or
+slower ELBO training would sharpen the inference.
+
+    python benchmarks/probes/toy2d_goal_precision.py RUN_DIR [--elbo-steps N] [--elbo-lr LR] [--out FILE]
 """
 
 from __future__ import annotations
@@ -42,12 +46,32 @@ def decoded_goals_2d(agent, rollout) -> np.ndarray:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dir")
+    parser.add_argument("--elbo-steps", type=int, default=0, help="ELBO steps after the first measurement")
+    parser.add_argument("--elbo-lr", type=float, help="their learning rate (default: the run's encoder.lr)")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
     exp = load_experiment(args.run_dir)
+    record = {"run_dir": Path(args.run_dir).name, "grid_spacing": 2 * GRID_BOUND / (GRID_POINTS - 1)}
+    record |= measure(exp)
+    if args.elbo_steps:
+        lr = exp.cfg.encoder.lr if args.elbo_lr is None else args.elbo_lr
+        for group in exp.elbo.opt.param_groups:
+            group["lr"] = lr
+        torch.manual_seed(0)
+        for _ in range(args.elbo_steps):
+            exp.elbo.step(exp.replay)
+        print(f"after {args.elbo_steps} more ELBO steps at lr {lr:g}:")
+        record["after_elbo_steps"] = {"steps": args.elbo_steps, "lr": lr, **measure(exp)}
+    if args.out:
+        atomic_write_text(args.out, strict_dumps(record, indent=1) + "\n")
+    return 0
+
+
+def measure(exp) -> dict:
+    """Per split: the score and the mean decoded-goal, stay-goal and stay-decoded distances."""
     torch.manual_seed(0)  # the same evaluation noise at every call
     results, rollouts = exp.evaluate()
-    record = {"run_dir": Path(args.run_dir).name, "grid_spacing": 2 * GRID_BOUND / (GRID_POINTS - 1)}
+    record = {}
     for split, ro in rollouts.items():
         goals = np.array([np.asarray(t.target, dtype=np.float64) for t in exp.eval_tasks[split]])
         decoded = decoded_goals_2d(exp.agent, ro)
@@ -69,9 +93,7 @@ def main(argv=None) -> int:
             f"the agent {r['mean_stay_goal_distance']:.2f} from the goal and "
             f"{r['mean_stay_decoded_distance']:.2f} from the decoded goal"
         )
-    if args.out:
-        atomic_write_text(args.out, strict_dumps(record, indent=1) + "\n")
-    return 0
+    return record
 
 
 if __name__ == "__main__":

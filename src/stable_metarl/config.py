@@ -57,6 +57,7 @@ class EncoderConfig:
     objective: str = "em"  #: mixture fit: em (corrects a confident wrong side) | elbo | marginal | both
     symlog_rewards: bool = False  #: the reward decoder predicts sign(r) log(1 + |r|)
     lr: float = 3e-3  #: encoder/decoder learning rate (one of the report's key parameters)
+    lr_decay: float = 1.0  #: the lr at the last epoch as a fraction of lr, reached geometrically (1: constant)
     batch_size: int = 256  #: contexts per ELBO step
     alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)
     beta_kl: float = 1e-3  #: weight of KL(q(c,k|tau) || Uniform) (CEMRL: 1e-3)
@@ -262,6 +263,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "encoder.latent_dim": (1, 64, False, False),
     "encoder.decoder_hidden": (1, 65536, False, False),
     "encoder.lr": (0, 1, True, False),
+    "encoder.lr_decay": (0, 1, True, False),
     "encoder.batch_size": (1, 10**6, False, False),
     "encoder.alpha_kl": (0, 1e6, False, False),
     "encoder.beta_kl": (0, 1e6, False, False),

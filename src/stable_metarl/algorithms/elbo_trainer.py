@@ -20,6 +20,13 @@ class ElboTrainer:
         params = [*agent.encoder.parameters(), *agent.decoder.parameters(), *agent.prior.parameters()]
         self.opt = make_adam(params, cfg.lr)
 
+    def set_progress(self, progress: float) -> None:
+        """Sets the lr for a point of training, 0 (first epoch) to 1 (last): ``lr * lr_decay**progress``.
+        A fine posterior late in training needs smaller steps than finding the task early does."""
+        lr = self.cfg.lr * self.cfg.lr_decay ** min(max(progress, 0.0), 1.0)
+        for group in self.opt.param_groups:
+            group["lr"] = lr
+
     def decode_targets(self, replay: EpisodicReplay, rows: torch.Tensor, times: torch.Tensor) -> DecodeTargets:
         """Transitions the decoders reconstruct for the context ending at step ``times`` (inclusive)."""
         T, mode = self.cfg.window, self.cfg.decode

@@ -89,6 +89,7 @@ class StableExperiment(ExperimentBase):
         steps = tr.recon_steps if train_encoder else 0
         if self.epoch + 1 == max(tr.initial_epochs, 1):
             steps += tr.initial_recon_steps
+        self.elbo.set_progress(self.epoch / max(tr.epochs - 1, 1))
         stats: dict[str, float] = {}
         for _ in range(steps):
             stats = self.elbo.step(self.replay)
