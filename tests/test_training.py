@@ -333,7 +333,9 @@ def test_oracle_encodings_are_the_true_task_and_survive_relabeling():
 
 def test_oracle_trains_no_encoder_but_its_policy():
     """The oracle acts on the true task, so ELBO steps would only cost time (42 % of a run)."""
-    exp = StableExperiment(tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none"}))
+    exp = StableExperiment(
+        tiny_cfg(**{"train.policy_input": "oracle", "train.symmetry_breaking": "none", "train.initial_recon_steps": 5})
+    )
     calls = []
     real = exp.elbo.step
     exp.elbo.step = lambda replay: calls.append(exp.epoch) or real(replay)

@@ -87,7 +87,7 @@ class StableExperiment(ExperimentBase):
         first update epoch (the encoder learns the task before SAC starts reading it)."""
         tr = self.cfg.train
         steps = tr.recon_steps if train_encoder else 0
-        if self.epoch + 1 == max(tr.initial_epochs, 1):
+        if train_encoder and self.epoch + 1 == max(tr.initial_epochs, 1):
             steps += tr.initial_recon_steps
         self.elbo.set_progress(self.epoch / max(tr.epochs - 1, 1))
         stats: dict[str, float] = {}
