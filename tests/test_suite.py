@@ -20,6 +20,7 @@ from stable_metarl.eval.channels import channel_probabilities
 from stable_metarl.eval.metrics import iqm, stability, stratified_bootstrap_ci_ragged
 from stable_metarl.eval.readaptation import compact_records, segment_readaptation, summarize_readaptation
 from stable_metarl.nn.equivariance import equivariance_error
+from stable_metarl.suite import coverage as coverage_module
 from stable_metarl.suite.aggregate import (
     aggregate,
     declared_group_order,
@@ -413,7 +414,10 @@ def test_plain_policy_ablation_keeps_the_encoder_equivariant_and_the_policy_plai
     assert equivariance_error(policy_mean, [state_enc], [sp.action], [x]) > 1e-3
 
 
-def test_coverage_counts_missing_seeds_and_estimates_their_cost_from_measured_times():
+def test_coverage_counts_missing_seeds_and_estimates_their_cost_from_measured_times(monkeypatch):
+    # a fixed plan, so that the arithmetic below does not follow the suite's current one
+    plan = {"toy1d": 5, "toy2d": 5, "toy1d-multi": 5, "toy1d-nonstationary": 5, "cheetah-vel": 2}
+    monkeypatch.setattr(coverage_module, "PLANNED_SEEDS", plan)
     walls = {
         "toy1d": {"stable": [100.0, 110.0], "abl_relabel_batch": [525.0]},  # 5x STABLE's 105
         "toy2d": {"stable": [200.0] * 5, "tigr": [150.0] * 5},
