@@ -10,7 +10,7 @@ import yaml
 from stable_metarl.algorithms.runner import TrainingDiverged, load_experiment, train
 from stable_metarl.algorithms.stable import StableExperiment, sac_batch
 from stable_metarl.cli import main
-from stable_metarl.config import PRESET_DIR, ConfigError, ExperimentConfig, apply_overrides, load_preset
+from stable_metarl.config import PRESET_DIR, ConfigError, ExperimentConfig, apply_overrides, flatten, load_preset
 from tiny_config import TINY, tiny_config
 
 
@@ -355,6 +355,28 @@ def test_every_shipped_preset_loads_and_names_a_registered_env(preset):
 
     cfg = load_preset(preset)
     assert cfg.env.name in ENV_IDS
+
+
+def test_a_preset_extends_another_and_overrides_what_it_states(tmp_path):
+    base, dir_ = load_preset("cheetah_vel"), load_preset("cheetah_dir")
+    assert (dir_.env.name, dir_.train.epochs) == ("cheetah-dir", 125)
+    differ = {k for k, v in flatten(dir_.to_dict()).items() if flatten(base.to_dict())[k] != v}
+    assert differ == {"env.name", "train.epochs"}  # everything else is cheetah-vel's
+    # a path base resolves next to the extending file, and chains apply in order
+    (tmp_path / "a.yaml").write_text("extends: toy1d\nsac:\n  hidden: 32\n  lr: 0.001\n")
+    (tmp_path / "b.yaml").write_text("extends: a.yaml\nsac:\n  lr: 0.002\n")
+    cfg = load_preset(str(tmp_path / "b.yaml"))
+    assert (cfg.sac.hidden, cfg.sac.lr, cfg.env.name) == (32, 0.002, "toy1d")
+    (tmp_path / "loop.yaml").write_text("extends: b.yaml\n")
+    (tmp_path / "a.yaml").write_text("extends: loop.yaml\n")
+    with pytest.raises(ConfigError, match="extends itself"):
+        load_preset(str(tmp_path / "b.yaml"))
+    (tmp_path / "c.yaml").write_text("extends: [toy1d]\n")
+    with pytest.raises(ConfigError, match="extends="):
+        load_preset(str(tmp_path / "c.yaml"))
+    (tmp_path / "d.yaml").write_text("extends: no_such_preset\n")
+    with pytest.raises(ConfigError, match="no_such_preset"):
+        load_preset(str(tmp_path / "d.yaml"))
 
 
 def test_demo_trains_both_agents_and_reports_them(tmp_path, capsys):

@@ -387,16 +387,31 @@ def read_yaml(path: str | Path, what: str):
 
 
 def load_preset(name_or_path: str) -> ExperimentConfig:
+    """A shipped preset by name, or a preset YAML file. A preset may name another in ``extends:``;
+    its keys apply first and the extending preset's on top, so a variant states only what differs."""
+    return apply_overrides(ExperimentConfig(), _preset_keys(name_or_path, ()))
+
+
+def _preset_keys(name_or_path: str, chain: tuple[Path, ...], relative_to: Path | None = None) -> dict[str, Any]:
     path = Path(name_or_path)
     if not path.suffix:
         path = PRESET_DIR / f"{name_or_path}.yaml"
+    elif relative_to is not None and not path.is_absolute():
+        path = relative_to / path
     if not path.exists():
         known = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
         raise ConfigError(f"preset {name_or_path!r} not found: expected a YAML path or one of {known}")
+    if path.resolve() in chain:
+        raise ConfigError(f"preset {path}: extends itself through {[str(p) for p in chain]}")
     data = read_yaml(path, "preset") or {}
     if not isinstance(data, dict):
         raise ConfigError(f"preset {path}: expected a mapping of sections")
-    return apply_overrides(ExperimentConfig(), flatten(data))
+    base = data.pop("extends", None)
+    if base is None:
+        return flatten(data)
+    if not isinstance(base, str):
+        raise ConfigError(f"preset {path}: extends={base!r}: expected a preset name or a YAML path")
+    return {**_preset_keys(base, (*chain, path.resolve()), path.parent), **flatten(data)}
 
 
 #: keys whose default changed after run directories were written: a saved config without the key
