@@ -67,6 +67,8 @@ BAD_OVERRIDES = [
     (["train.relabel=sometimes"], "train.relabel='sometimes'"),
     (["train.policy_input=belief"], "train.symmetry_breaking"),
     (["train.algorithm=ppo"], "train.algorithm='ppo'"),
+    (["train.parallel_inference=true", "train.algorithm=pearl"], "train.parallel_inference=True"),
+    (["train.parallel_inference=maybe"], "train.parallel_inference"),
     (["train.device=tpu"], "train.device"),
     (["env.group=none"], "env.group='none'"),
     (["env.name=Toy1D"], "did you mean 'toy1d'"),

@@ -126,7 +126,10 @@ class TrainConfig:
     checkpoint_interval: int = 1  #: write a checkpoint every this many epochs
     seed: int = 0  #: seeds torch, NumPy and task sampling
     device: str = "cpu"  #: "cpu", "cuda" or "cuda:N": where networks, optimisers, replay and inference live
-    threads: int = 0  #: torch intra-op threads (0: leave torch's default)
+    threads: int = 0  #: torch intra-op threads (0: leave torch's default; 1 with parallel_inference)
+    #: ELBO steps in a second process beside the SAC updates (CPU, STABLE): SAC then reads the
+    #: encodings of the previous epoch's encoder (algorithms/inference_worker.py)
+    parallel_inference: bool = False
 
 
 @dataclass
@@ -209,6 +212,11 @@ class ExperimentConfig:
                 f"train.symmetry_breaking='latent_sample' needs train.policy_input='sample' (got "
                 f"{tr.policy_input!r}): a {tr.policy_input} encoding is deterministic, so an "
                 "equivariant agent would stay at the symmetric fixed point; use 'stochastic_first_action'"
+            )
+        if tr.parallel_inference and (tr.algorithm != "stable" or tr.device != "cpu"):
+            raise ConfigError(
+                f"train.parallel_inference=True: expected train.algorithm='stable' and train.device='cpu' (got "
+                f"{tr.algorithm!r} on {tr.device!r}): the worker process runs STABLE's ELBO steps on a CPU core"
             )
         if tr.buffer_episodes < tr.tasks_per_epoch:
             raise ConfigError(

@@ -29,6 +29,8 @@ class Experiment(Protocol):
 
     def run_epoch(self) -> dict: ...
 
+    def close(self) -> None: ...
+
     def evaluate(self) -> tuple[dict, dict]: ...
 
     def state_dict(self) -> dict: ...
@@ -81,8 +83,9 @@ class ExperimentBase:
     def _build(self, cfg: ExperimentConfig) -> None:
         self.cfg = cfg
         tr = cfg.train
-        if tr.threads:
-            torch.set_num_threads(tr.threads)
+        threads = tr.threads or (1 if tr.parallel_inference else 0)  # the worker takes the other core
+        if threads:
+            torch.set_num_threads(threads)
         torch.manual_seed(tr.seed)
         self.env = make_env(cfg.env.name, **cfg.env.make_kwargs())
         self.agent = self.build_agent()
@@ -139,6 +142,9 @@ class ExperimentBase:
 
     def evaluate(self) -> tuple[dict, dict]:
         raise NotImplementedError
+
+    def close(self) -> None:
+        """Release what the experiment holds beyond its state (a worker process)."""
 
     # ------------------------------------------------------------------ checkpointing
     def extra_optimizers(self) -> dict:

@@ -208,6 +208,7 @@ class TrainingRun:
         return record
 
     def close(self) -> None:
+        self.exp.close()
         if self.writer is not None:
             self.writer.close()
             self.writer = None

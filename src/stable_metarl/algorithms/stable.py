@@ -8,6 +8,9 @@
 4. ``policy_steps`` SAC updates;
 5. every ``eval_interval`` epochs, zero-shot deterministic evaluation on test and OOD tasks.
 
+With ``parallel_inference`` steps 2 and 4 run at once, the ELBO in a worker process, and the
+relabel follows them: SAC reads the previous epoch's encodings (``inference_worker``).
+
 The trivial group gives the TIGR/CEMRL-style agent, ``policy_input="oracle"`` the agent told the
 task. The run directory, resume and summaries are ``runner.TrainingRun``'s.
 """
@@ -19,15 +22,23 @@ import torch
 from stable_metarl.algorithms.agent import StableAgent
 from stable_metarl.algorithms.elbo_trainer import ElboTrainer
 from stable_metarl.algorithms.experiment import EpochTimer, ExperimentBase, on_device
+from stable_metarl.algorithms.inference_worker import InferenceWorker, inference_state, load_inference_state
 from stable_metarl.collection import Rollout, rollout
 from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.sac import SACBatch
+
+
+#: offsets the seed of the ELBO's own random stream (parallel_inference) from the main stream's
+_INFERENCE_STREAM = 7919
 
 
 class StableExperiment(ExperimentBase):
     def build_agent(self) -> StableAgent:
         agent = StableAgent(self.cfg, self.env.symmetry)
         self.elbo = ElboTrainer(agent, self.cfg.encoder)
+        self.worker: InferenceWorker | None = None
+        seed = self.cfg.train.seed + _INFERENCE_STREAM
+        self.inference_rng = torch.Generator().manual_seed(seed).get_state()
         return agent
 
     # ------------------------------------------------------------------ one epoch
@@ -39,13 +50,17 @@ class StableExperiment(ExperimentBase):
         stats = {"train/return": float(ro.returns.mean())}
         if self.updating:
             train_encoder = self.encoder_training
-            with timer("elbo_s"):
-                stats |= self.train_inference(train_encoder)
-            with timer("relabel_s"):
-                if train_encoder and self.cfg.train.relabel == "buffer":  # a frozen encoder's stay valid
-                    self.relabel()
-            with timer("sac_s"):
-                stats |= self.train_policy()
+            first_update = self.epoch + 1 == max(self.cfg.train.initial_epochs, 1)
+            if self.cfg.train.parallel_inference and train_encoder and not first_update:
+                stats |= self.train_in_parallel(timer)
+            else:  # the first update stays in order: SAC's first encodings come from a trained encoder
+                with timer("elbo_s"):
+                    stats |= self.train_inference(train_encoder)
+                with timer("relabel_s"):
+                    if train_encoder and self.cfg.train.relabel == "buffer":  # a frozen encoder's stay valid
+                        self.relabel()
+                with timer("sac_s"):
+                    stats |= self.train_policy()
         record = self.end_epoch(stats, timer.times)
         if self.evaluation_due:
             record |= self.evaluation_record()
@@ -95,6 +110,29 @@ class StableExperiment(ExperimentBase):
             stats = self.elbo.step(self.replay)
         return stats
 
+    def train_in_parallel(self, timer: EpochTimer) -> dict[str, float]:
+        """The epoch's ELBO steps in the worker while SAC updates here on the stored encodings,
+        then the worker's encoder in place and the buffer relabeled with it."""
+        if self.worker is None:
+            self.worker = InferenceWorker(self.cfg, self.replay)
+        progress = self.epoch / max(self.cfg.train.epochs - 1, 1)
+        state = inference_state(self.agent, self.elbo)
+        with timer("sac_s"):
+            self.worker.submit(state, self.replay, self.cfg.train.recon_steps, progress, self.inference_rng)
+            stats = self.train_policy()
+        with timer("elbo_wait_s"):  # what the ELBO added to the epoch beyond the SAC updates
+            state, elbo_stats, self.inference_rng, timer.times["elbo_s"] = self.worker.result()
+        load_inference_state(self.agent, self.elbo, state)
+        with timer("relabel_s"):
+            if self.cfg.train.relabel == "buffer":
+                self.relabel()
+        return stats | elbo_stats
+
+    def close(self) -> None:
+        if self.worker is not None:
+            self.worker.close()
+            self.worker = None
+
     @torch.no_grad()
     def relabel(self, chunk_rows: int = 64) -> None:
         """Re-encode every stored step with the current encoder (the oracle's encodings are final)."""
@@ -132,6 +170,17 @@ class StableExperiment(ExperimentBase):
 
     def extra_optimizers(self) -> dict:
         return {"inference_opt": self.elbo.opt}
+
+    def state_dict(self) -> dict:
+        state = super().state_dict()
+        if self.cfg.train.parallel_inference:
+            state["inference_rng"] = self.inference_rng
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        if "inference_rng" in state:
+            self.inference_rng = state["inference_rng"]
 
 
 def sac_batch(agent: StableAgent, replay, batch_size: int, *, encode_on_the_fly: bool) -> SACBatch:
