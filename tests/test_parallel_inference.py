@@ -11,7 +11,6 @@ import torch
 from stable_metarl.algorithms.inference_worker import (
     InferenceWorker,
     inference_state,
-    load_inference_state,
     run_elbo_steps,
 )
 from stable_metarl.algorithms.runner import train

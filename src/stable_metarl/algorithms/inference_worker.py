@@ -46,7 +46,9 @@ def load_inference_state(agent, elbo, state: dict) -> None:
     elbo.opt.load_state_dict(state["opt"])
 
 
-def run_elbo_steps(elbo, replay: EpisodicReplay, steps: int, progress: float, rng: torch.Tensor) -> tuple[dict, torch.Tensor]:
+def run_elbo_steps(
+    elbo, replay: EpisodicReplay, steps: int, progress: float, rng: torch.Tensor
+) -> tuple[dict, torch.Tensor]:
     """``steps`` ELBO steps drawing from the random state ``rng``; returns the last step's stats
     and the advanced random state. The caller's own random stream is left as it was."""
     outer = torch.get_rng_state()

@@ -27,7 +27,6 @@ from stable_metarl.collection import Rollout, rollout
 from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.sac import SACBatch
 
-
 #: offsets the seed of the ELBO's own random stream (parallel_inference) from the main stream's
 _INFERENCE_STREAM = 7919
 
