@@ -1,6 +1,8 @@
 """What a finished run's epochs cost: its whole wall clock, and the median [25 %, 75 %] over the
-epochs after the first update of collection + ELBO + relabeling + SAC, and of ELBO and SAC alone.
-The first update epoch is left out: it also runs the ELBO pretraining.
+epochs after the first update of an epoch's wall clock (the time between its record and the
+previous one, less its evaluation), and of ELBO and SAC alone. The first update epoch is left
+out: it also runs the ELBO pretraining. With ``train.parallel_inference`` the ELBO runs beside
+SAC, so an epoch is less than their sum; ``elbo_wait_s`` is what the ELBO added to it.
 
     python benchmarks/probes/epoch_times.py RUN_DIR ... [--out FILE]
 """
@@ -16,11 +18,12 @@ import numpy as np
 
 from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
 
-PARTS = ("collect_s", "elbo_s", "relabel_s", "sac_s")
-
 
 def epoch_times(run_dir: Path) -> dict:
-    updates = [r for r in read_metrics(run_dir / "metrics.jsonl") if r.get("sac_s", 0) > 0][1:]
+    records = read_metrics(run_dir / "metrics.jsonl")
+    for before, record in zip(records, records[1:], strict=False):
+        record["epoch_wall_s"] = record["wall_clock_s"] - before["wall_clock_s"] - record.get("eval_s", 0.0)
+    updates = [r for r in records[1:] if r.get("sac_s", 0) > 0][1:]
     summary = json.loads((run_dir / "summary.json").read_text())
 
     def spread(values) -> list[float]:
@@ -30,9 +33,10 @@ def epoch_times(run_dir: Path) -> dict:
         "run": run_dir.name,
         "wall_clock_s": summary["wall_clock_s"],
         "epochs": len(updates),
-        "epoch_s": spread([sum(r.get(k, 0.0) for k in PARTS) for r in updates]),
+        "epoch_s": spread([r["epoch_wall_s"] for r in updates]),
         "elbo_s": spread([r["elbo_s"] for r in updates]),
         "sac_s": spread([r["sac_s"] for r in updates]),
+        "elbo_wait_s": spread([r["elbo_wait_s"] for r in updates]) if "elbo_wait_s" in updates[0] else None,
         "time_to_threshold": {split: summary[split]["time_to_threshold"] for split in ("test", "ood")},
     }
 
