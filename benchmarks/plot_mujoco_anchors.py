@@ -41,29 +41,41 @@ ANCHORS = {
 }
 
 
-def read_curve(path: Path) -> tuple[list[int], list[float]]:
-    """(env steps, test returns) of a run's ``metrics.jsonl`` or of a suite result (``seed<S>.json``)."""
+def read_curve(path: Path, split: str = "test") -> tuple[list[int], list[float]]:
+    """(env steps, test returns) of a run's ``metrics.jsonl`` or of a suite result (``seed<S>.json``);
+    ``split="test_protocol"``: PEARL's returns after its exploration episodes."""
     if path.suffix == ".json":
         result = json.loads(path.read_text())
-        return list(result["eval_env_steps"]), list(result["test"]["return_curve"])
+        return list(result["eval_env_steps"]), list(result[split]["return_curve"])
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    evals = [r for r in rows if "eval/test_return" in r]
-    return [r["env_steps"] for r in evals], [r["eval/test_return"] for r in evals]
+    evals = [r for r in rows if f"eval/{split}_return" in r]
+    return [r["env_steps"] for r in evals], [r[f"eval/{split}_return"] for r in evals]
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--curve", action="append", required=True, metavar="LABEL=METRICS")
+    parser.add_argument("--curve", action="append", default=[], metavar="LABEL=METRICS")
+    parser.add_argument(
+        "--protocol-curve",
+        action="append",
+        default=[],
+        metavar="LABEL=METRICS",
+        help="a PEARL run's returns after its exploration episodes, as the logged PEARL's are",
+    )
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    if not args.curve and not args.protocol_curve:
+        parser.error("expected at least one --curve or --protocol-curve")
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    for item in args.curve:
+    curves = [("--curve", item, "test") for item in args.curve]
+    curves += [("--protocol-curve", item, "test_protocol") for item in args.protocol_curve]
+    for flag, item, split in curves:
         label, sep, path = item.rpartition("=")
         if not sep or not label:
-            parser.error(f"--curve {item!r}: expected LABEL=METRICS")
-        steps, returns = read_curve(Path(path))
+            parser.error(f"{flag} {item!r}: expected LABEL=METRICS")
+        steps, returns = read_curve(Path(path), split)
         if not steps:
-            parser.error(f"--curve {item!r}: {path} has no evaluations")
+            parser.error(f"{flag} {item!r}: {path} has no evaluations")
         ax.plot(steps, returns, marker=".", label=label)
     for (name, points), marker in zip(ANCHORS.items(), ("s", "D"), strict=True):
         xs = sorted(points)

@@ -69,6 +69,7 @@ BAD_OVERRIDES = [
     (["train.algorithm=ppo"], "train.algorithm='ppo'"),
     (["train.parallel_inference=true", "train.algorithm=pearl"], "train.parallel_inference=True"),
     (["train.parallel_inference=maybe"], "train.parallel_inference"),
+    (["train.parallel_share=1.5"], "train.parallel_share=1.5"),
     (["train.device=tpu"], "train.device"),
     (["env.group=none"], "env.group='none'"),
     (["env.name=Toy1D"], "did you mean 'toy1d'"),

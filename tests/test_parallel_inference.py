@@ -88,34 +88,38 @@ def test_a_nonfinite_elbo_loss_in_the_worker_is_raised_here():
         worker.close()
 
 
-def test_sac_reads_the_previous_epochs_encodings_and_the_buffer_is_relabeled_after():
-    cfg = tiny_config(**PARALLEL, **{"train.initial_epochs": 2})
+@pytest.mark.parametrize("share", [0.5, 1.0])
+def test_sac_reads_the_previous_encoder_while_the_worker_trains_then_the_relabeled_buffer(share):
+    cfg = tiny_config(**PARALLEL, **{"train.initial_epochs": 2, "train.parallel_share": share})
     exp = StableExperiment(cfg)
     for _ in range(2):  # warm-up, then the first update, which runs in order
         exp.run_epoch()
     before = copy.deepcopy(exp.agent)
-    seen = {}
+    seen = []  # (updates, the buffer's encodings) per call
     real = exp.train_policy
 
-    def recording():
-        seen["enc"] = exp.replay.enc[: exp.replay.size + cfg.train.tasks_per_epoch].clone()
-        return real()
+    def recording(updates=None):
+        seen.append((updates, exp.replay.enc[: exp.replay.size].clone()))
+        return real(updates)
 
     exp.train_policy = recording
     try:
+        updates_before = exp.sac_updates
         record = exp.run_epoch()
-        # what the encoder of the previous epoch gives the whole buffer, this epoch's episodes included
         rows, H = torch.arange(exp.replay.size), exp.replay.horizon
         times = torch.arange(H + 1)[None].expand(rows.shape[0], H + 1)
         with torch.no_grad():
             before.encoder.eval()
-            previous = before.encodings_at(exp.replay, rows, times)
+            previous = before.encodings_at(exp.replay, rows, times)  # this epoch's episodes included
             exp.agent.encoder.eval()
             current = exp.agent.encodings_at(exp.replay, rows, times)
-        assert torch.allclose(seen["enc"][: exp.replay.size], previous, atol=1e-5)
         assert not torch.allclose(previous, current, atol=1e-3)  # the worker's steps changed the encoder
-        assert torch.allclose(exp.replay.enc[: exp.replay.size], current, atol=1e-5)  # relabeled after
-        assert {"elbo_s", "elbo_wait_s", "elbo/loss"} <= set(record)
+        (during, enc_during), (after, enc_after) = seen
+        assert during == round(cfg.train.policy_steps * share) and during + after == cfg.train.policy_steps
+        assert exp.sac_updates - updates_before == cfg.train.policy_steps
+        assert torch.allclose(enc_during, previous, atol=1e-5)
+        assert torch.allclose(enc_after, current, atol=1e-5)  # relabeled once the worker's result came
+        assert {"elbo_s", "elbo_wait_s", "sac_s", "elbo/loss", "sac/critic_loss"} <= set(record)
     finally:
         exp.close()
 

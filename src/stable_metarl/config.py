@@ -130,6 +130,10 @@ class TrainConfig:
     #: ELBO steps in a second process beside the SAC updates (CPU, STABLE): SAC then reads the
     #: encodings of the previous epoch's encoder (algorithms/inference_worker.py)
     parallel_inference: bool = False
+    #: parallel_inference: the share of an epoch's SAC updates made while the worker trains (on
+    #: the previous encoder's encodings); the rest follow the relabel with the new encoder. A
+    #: smaller share lags less and waits for the worker where its ELBO steps outlast that share
+    parallel_share: float = 0.5
 
 
 @dataclass
@@ -315,6 +319,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "train.checkpoint_interval": (1, 10**6, False, False),
     "train.seed": (0, 2**32 - 1, False, False),
     "train.threads": (0, 1024, False, False),
+    "train.parallel_share": (0, 1, False, False),
 }
 
 

@@ -8,14 +8,17 @@
 4. ``policy_steps`` SAC updates;
 5. every ``eval_interval`` epochs, zero-shot deterministic evaluation on test and OOD tasks.
 
-With ``parallel_inference`` steps 2 and 4 run at once, the ELBO in a worker process, and the
-relabel follows them: SAC reads the previous epoch's encodings (``inference_worker``).
+With ``parallel_inference`` the ELBO steps run in a worker process during the first
+``parallel_share`` of the SAC updates, which read the previous epoch's encodings; the relabel
+follows the worker's result, and the remaining updates read the new ones (``inference_worker``).
 
 The trivial group gives the TIGR/CEMRL-style agent, ``policy_input="oracle"`` the agent told the
 task. The run directory, resume and summaries are ``runner.TrainingRun``'s.
 """
 
 from __future__ import annotations
+
+import time
 
 import torch
 
@@ -110,21 +113,28 @@ class StableExperiment(ExperimentBase):
         return stats
 
     def train_in_parallel(self, timer: EpochTimer) -> dict[str, float]:
-        """The epoch's ELBO steps in the worker while SAC updates here on the stored encodings,
-        then the worker's encoder in place and the buffer relabeled with it."""
+        """The epoch's ELBO steps in the worker while SAC makes ``parallel_share`` of its updates
+        on the stored encodings; then the worker's encoder in place, the buffer relabeled with
+        it, and the rest of the updates."""
+        tr = self.cfg.train
         if self.worker is None:
             self.worker = InferenceWorker(self.cfg, self.replay)
-        progress = self.epoch / max(self.cfg.train.epochs - 1, 1)
+        progress = self.epoch / max(tr.epochs - 1, 1)
         state = inference_state(self.agent, self.elbo)
-        with timer("sac_s"):
-            self.worker.submit(state, self.replay, self.cfg.train.recon_steps, progress, self.inference_rng)
-            stats = self.train_policy()
+        during = round(tr.policy_steps * tr.parallel_share)
+        t0 = time.perf_counter()
+        self.worker.submit(state, self.replay, tr.recon_steps, progress, self.inference_rng)
+        stats = self.train_policy(during)
         with timer("elbo_wait_s"):  # what the ELBO added to the epoch beyond the SAC updates
             state, elbo_stats, self.inference_rng, timer.times["elbo_s"] = self.worker.result()
+        sac_s = time.perf_counter() - t0 - timer.times["elbo_wait_s"]
         load_inference_state(self.agent, self.elbo, state)
         with timer("relabel_s"):
-            if self.cfg.train.relabel == "buffer":
+            if tr.relabel == "buffer":
                 self.relabel()
+        t0 = time.perf_counter()
+        stats |= self.train_policy(tr.policy_steps - during)
+        timer.times["sac_s"] = sac_s + time.perf_counter() - t0
         return stats | elbo_stats
 
     def close(self) -> None:
@@ -145,12 +155,13 @@ class StableExperiment(ExperimentBase):
             replay.set_encodings(rows, self.agent.encodings_at(replay, rows, times))
         self.agent.encoder.train()
 
-    def train_policy(self) -> dict[str, float]:
-        """``policy_steps`` SAC updates on the detached encodings."""
+    def train_policy(self, updates: int | None = None) -> dict[str, float]:
+        """``updates`` (by default ``policy_steps``) SAC updates on the detached encodings."""
+        updates = self.cfg.train.policy_steps if updates is None else updates
         stats: dict[str, float] = {}
-        for _ in range(self.cfg.train.policy_steps):
+        for _ in range(updates):
             stats = self.agent.sac.update(self.sac_batch())
-        self.sac_updates += self.cfg.train.policy_steps
+        self.sac_updates += updates
         return stats
 
     def sac_batch(self) -> SACBatch:
