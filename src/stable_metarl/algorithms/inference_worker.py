@@ -6,9 +6,10 @@ take turns on one core; Python threads overlap them only about 1.3x, because bot
 bound by operator dispatch, which holds the GIL. A worker process runs the ELBO steps on the
 other core instead.
 
-The price is a lag of one epoch. SAC in epoch e reads the encodings of the encoder as it was
-after epoch e - 1 (the one that also collected epoch e's episodes), and the buffer is relabeled
-with epoch e's encoder when the worker's result comes back.
+The price is a lag. The SAC updates made while the worker trains (``train.parallel_share`` of
+an epoch's) read the encodings of the encoder as it was after the previous epoch, the one that
+collected this epoch's episodes; when the worker's result comes back the buffer is relabeled with
+the new encoder, and the remaining updates read those.
 
 The worker keeps no state between calls. Each call sends it the inference modules' weights, their
 optimiser's state and the inference's own random stream, and it returns all three advanced; the
@@ -74,7 +75,7 @@ def _unpack(data: bytes):
 
 
 def _serve(conn, cfg_dict: dict, replay: EpisodicReplay) -> None:
-    """The worker: build the agent's modules once, then answer jobs until it receives ``None``."""
+    """The worker: build the agent's modules once, then answer jobs until an empty message."""
     # imported here: the parent imports this module from algorithms/stable.py
     from stable_metarl.algorithms.agent import StableAgent
     from stable_metarl.algorithms.elbo_trainer import ElboTrainer
