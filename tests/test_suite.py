@@ -226,6 +226,13 @@ def test_a_key_counts_only_for_the_runs_that_read_it():
     for method, differs in (("stable", False), ("oracle", False), ("pearl", True)):
         have, want = (job_config("toy1d", method, 0, {**TINY, "pearl.kl_weight": w}) for w in (0.1, 0.004))
         assert ("pearl.kl_weight" in config_differences(have, want)) is differs, method
+    # how a parallel run splits its SAC updates counts only where the ELBO runs in parallel
+    for parallel, differs in ((False, False), (True, True)):
+        have, want = (
+            job_config("toy1d", "stable", 0, {**TINY, "train.parallel_inference": parallel, "train.parallel_share": v})
+            for v in (1.0, 0.5)
+        )
+        assert ("train.parallel_share" in config_differences(have, want)) is differs, parallel
     # a change of the policy input itself is always a difference, with the grid's keys
     differ = config_differences(job_config("toy1d", "stable", 0, old), job_config("toy1d", "abl_grid", 0, TINY))
     assert {"train.policy_input", "train.grid_smoothing"} <= set(differ)

@@ -164,6 +164,8 @@ def _unread_keys(cfg: ExperimentConfig) -> set[str]:
         unread |= {k for k in keys if k.startswith("encoder.")} - _PEARL_READS
     else:  # and a changed PEARL default leaves every other method's (only algorithms/pearl.py reads them)
         unread |= {k for k in keys if k.startswith("pearl.")}
+    if not cfg.train.parallel_inference:  # a run in order never reads how the parallel one splits
+        unread.add("train.parallel_share")
     return unread
 
 
