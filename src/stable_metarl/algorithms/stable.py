@@ -52,8 +52,7 @@ class StableExperiment(ExperimentBase):
         stats = {"train/return": float(ro.returns.mean())}
         if self.updating:
             train_encoder = self.encoder_training
-            first_update = self.epoch + 1 == max(self.cfg.train.initial_epochs, 1)
-            if self.cfg.train.parallel_inference and train_encoder and not first_update:
+            if self.cfg.train.parallel_inference and train_encoder and not self.first_update:
                 stats |= self.train_in_parallel(timer)
             else:  # the first update stays in order: SAC's first encodings come from a trained encoder
                 with timer("elbo_s"):
@@ -92,6 +91,11 @@ class StableExperiment(ExperimentBase):
         return ro
 
     @property
+    def first_update(self) -> bool:
+        """Whether this epoch is the first that trains (it also takes the pretraining steps)."""
+        return self.epoch + 1 == max(self.cfg.train.initial_epochs, 1)
+
+    @property
     def encoder_training(self) -> bool:
         """An oracle acts on the true task: its encoder is never read, so it is not trained (that
         was 42 % of a Toy1D oracle run's wall clock); ``encoder_epochs`` freezes it later."""
@@ -104,7 +108,7 @@ class StableExperiment(ExperimentBase):
         first update epoch (the encoder learns the task before SAC starts reading it)."""
         tr = self.cfg.train
         steps = tr.recon_steps if train_encoder else 0
-        if train_encoder and self.epoch + 1 == max(tr.initial_epochs, 1):
+        if train_encoder and self.first_update:
             steps += tr.initial_recon_steps
         self.elbo.set_progress(self.epoch / max(tr.epochs - 1, 1))
         stats: dict[str, float] = {}
