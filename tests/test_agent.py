@@ -306,6 +306,53 @@ def test_elbo_equals_brute_force_sum(objective, symlog_rewards, state_weight):
     assert categorical_kl_to_uniform(torch.full((1, 2, 4), 1 / 8, dtype=torch.float64)).abs().item() < 1e-12
 
 
+def test_channel_balance_adds_the_usage_kl_and_spreads_a_collapsed_batch():
+    """The term is w KL(u || Uniform) of the batch's channel usage u, whatever the objective; with
+    one channel there is nothing to balance. On a batch whose windows all sit on channel 1, its
+    gradient moves probability to channel 0 in every window."""
+    from stable_metarl.inference import Posterior
+
+    torch.manual_seed(3)
+    B, C, K, n, D = 6, 2, 4, 1, 3
+    dec = TransitionDecoder(spaces_for("toy1d-C2", channels=C), 16).double()
+    randomise(dec)
+    tg = DecodeTargets(
+        *(torch.randn(B, D, *shape, dtype=torch.float64) for shape in ((1,), (1,), (), (1,))),
+        torch.ones(B, D, dtype=torch.bool),
+    )
+    means = torch.randn(B, C, K, n, dtype=torch.float64)
+    variances = torch.rand(B, C, K, n, dtype=torch.float64) + 0.2
+    pm, pv = torch.zeros(C, K, n, dtype=torch.float64), torch.ones(C, K, n, dtype=torch.float64)
+    logits = torch.randn(B, C, K, dtype=torch.float64)
+    logits[:, 1] += 3.0  # most of every window's mass on channel 1
+    logits.requires_grad_(True)
+    noise = torch.randn(B, C, K, n, dtype=torch.float64)
+
+    def loss(weight, objective="em"):
+        post = Posterior(torch.softmax(logits.flatten(1), -1).reshape(B, C, K), means, variances)
+        return elbo_loss(post, pm, pv, dec, tg, alpha_kl=1e-3, beta_kl=1e-3, noise=noise, objective=objective,
+                         channel_balance=weight)  # fmt: skip
+
+    usage = torch.softmax(logits.flatten(1), -1).reshape(B, C, K).sum(-1).mean(0)
+    kl = (usage * usage.log()).sum() + np.log(C)
+    for objective in ("em", "elbo"):
+        (with_term, stats), (without, _) = loss(2.5, objective), loss(0.0, objective)
+        assert torch.allclose(with_term - without, 2.5 * kl, atol=1e-12)
+        assert abs(stats["elbo/channel_usage_kl"] - kl.item()) < 1e-12
+    (grad,) = torch.autograd.grad(loss(1.0)[0] - loss(0.0)[0], logits)
+    # descent raises channel 0's share of every window
+    share0 = lambda lg: torch.softmax(lg.flatten(1), -1).reshape(B, C, K)[:, 0].sum(-1)  # noqa: E731
+    assert bool((share0(logits - 1e-3 * grad) > share0(logits)).all())
+    # a single channel: nothing to balance, no statistic
+    post1 = Posterior(torch.softmax(torch.randn(B, 4, dtype=torch.float64), -1).reshape(B, 1, 4),
+                      means[:, :1], variances[:, :1])  # fmt: skip
+    dec1 = TransitionDecoder(spaces_for("toy1d-C2", channels=1), 16).double()
+    a, stats1 = elbo_loss(post1, pm[:1], pv[:1], dec1, tg, alpha_kl=1e-3, beta_kl=1e-3, noise=noise[:, :1],
+                          channel_balance=5.0)  # fmt: skip
+    b, _ = elbo_loss(post1, pm[:1], pv[:1], dec1, tg, alpha_kl=1e-3, beta_kl=1e-3, noise=noise[:, :1])
+    assert torch.equal(a, b) and "elbo/channel_usage_kl" not in stats1
+
+
 def test_marginal_objective_corrects_a_confident_wrong_cluster():
     """With q(wrong) = 0.999 the ELBO's gradient on the logits nearly vanishes; the marginal
     objective's does not, and points toward the component that explains the data. How much

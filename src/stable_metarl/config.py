@@ -61,6 +61,7 @@ class EncoderConfig:
     batch_size: int = 256  #: contexts per ELBO step
     alpha_kl: float = 1e-3  #: weight of KL(q(z|tau,c,k) || p(z|c,k)) (CEMRL: 1e-3)
     beta_kl: float = 1e-3  #: weight of KL(q(c,k|tau) || Uniform) (CEMRL: 1e-3)
+    channel_balance: float = 0.0  #: weight of KL(batch-mean q(c) || Uniform): every channel stays in use (0: off)
     prior_sigma: float = 1.0  #: std of the fixed prior components (a key parameter of the report)
     prior_range: float = 4.0  #: base prior means lie on a grid in [0, prior_range] along the diagonal
     learn_prior: bool = False  #: learn the base prior means and log-stds by the ELBO
@@ -279,6 +280,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "encoder.batch_size": (1, 10**6, False, False),
     "encoder.alpha_kl": (0, 1e6, False, False),
     "encoder.beta_kl": (0, 1e6, False, False),
+    "encoder.channel_balance": (0, 1e6, False, False),
     "encoder.prior_sigma": (0, 1e6, True, False),
     "encoder.prior_range": (0, 1e6, False, False),
     "encoder.reward_loss_scale": (0, 1e6, True, False),

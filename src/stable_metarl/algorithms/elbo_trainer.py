@@ -65,6 +65,7 @@ class ElboTrainer:
             objective=cfg.objective,
             symlog_rewards=cfg.symlog_rewards,
             state_weight=cfg.state_loss_weight,
+            channel_balance=cfg.channel_balance,
         )
         check_finite("elbo/loss", loss)
         self.opt.zero_grad(set_to_none=True)

@@ -54,6 +54,7 @@ def elbo_loss(
     objective: str = "elbo",
     symlog_rewards: bool = False,
     state_weight: float = 1.0,
+    channel_balance: float = 0.0,
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Returns the mean loss over the batch and diagnostics.
 
@@ -63,6 +64,10 @@ def elbo_loss(
     ``state_weight`` multiplies the state decoder's squared error: where the tasks differ only in
     their rewards (cheetah-vel), the next state says nothing about the task, and its large error
     would otherwise decide the mixture's responsibilities and what z encodes.
+    ``channel_balance`` weighs KL(u || Uniform) of the batch's channel usage u (the mean of q(c)
+    over its windows). The per-window KL to uniform asks each window to be unsure; this asks every
+    channel to be used, so that one channel cannot take every task family once its decoder fits
+    them all (the policy then reads one family's z as the other's).
     """
     B, C, K, n = posterior.means.shape
     eps = torch.randn_like(posterior.means) if noise is None else noise
@@ -109,6 +114,12 @@ def elbo_loss(
         raise ValueError(f"encoder.objective={objective!r}: expected 'elbo', 'marginal', 'both' or 'em'")
     kl_cat = categorical_kl_to_uniform(posterior.probs)
     loss = (per_window + beta_kl * kl_cat).mean()
+    usage_kl = None
+    if C > 1:
+        usage = posterior.probs.sum(-1).mean(0)  # (C,)
+        usage_kl = (usage * torch.log(usage.clamp_min(1e-12))).sum() + math.log(C)
+        if channel_balance > 0:
+            loss = loss + channel_balance * usage_kl
     stats = {
         "elbo/loss": loss.item(),
         "elbo/reconstruction": (posterior.probs * dec).sum((-1, -2)).mean().item(),
@@ -117,4 +128,6 @@ def elbo_loss(
         "elbo/kl_z": (posterior.probs * kl_z).sum((-1, -2)).mean().item(),
         "elbo/kl_cluster": kl_cat.mean().item(),
     }
+    if usage_kl is not None:
+        stats["elbo/channel_usage_kl"] = usage_kl.item()
     return loss, stats
