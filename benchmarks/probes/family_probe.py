@@ -2,7 +2,7 @@
 
 For every evaluation task (test and OOD), over the second half of the final policy's episode:
 the mean of the most likely posterior component (the encoder's estimate of the task parameter,
-in its own units), the mean action, the mean velocity reached, and the task's score. Per family it
+in its own units), the mean probability of each task channel q(c), the mean action, the mean velocity reached, and the task's score. Per family it
 summarises how often the agent stands still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of
 estimate and target (the latent's sign and scale are the encoder's own, and may differ between
 families). For the velocity family it also checks whether each episode ends where the goal
@@ -38,6 +38,9 @@ def probe_run(run_dir: Path) -> dict:
         half = slice(H // 2, H)
         x = torch.cat([ro.obs[:, :1, 0], ro.next_obs[:, :, 0]], dim=1).numpy()
         vel = np.diff(x, axis=1) / step
+        C = exp.cfg.encoder.num_channels
+        probs = ro.posterior_probs[:, 1:][:, half]  # after each step of the second half
+        q_c = probs.reshape(*probs.shape[:2], C, -1).sum(-1).mean(1).numpy()  # (B, C)
         tasks = []
         for b, task in enumerate(exp.eval_tasks[split]):
             tasks.append(
@@ -49,6 +52,7 @@ def probe_run(run_dir: Path) -> dict:
                     "velocity": float(vel[b, half].mean()),
                     "final_x": float(x[b, -1]),
                     "score": float(final[split]["scores"][b]),
+                    "channel_probs": q_c[b].tolist(),
                 }
             )
         families = {}
@@ -62,6 +66,7 @@ def probe_run(run_dir: Path) -> dict:
                 "iqm_score": iqm([t["score"] for t in fam]),
                 "stands_still": float(np.mean([abs(t["velocity"]) < STILL for t in fam])),
                 "estimate_target_corr": float(np.corrcoef(est, target)[0, 1]) if len(fam) > 2 else float("nan"),
+                "channel_probs": np.mean([t["channel_probs"] for t in fam], axis=0).tolist(),
             }
         goal_like = goal_reading(tasks)
         if goal_like is not None:
@@ -96,8 +101,8 @@ def main(argv=None) -> int:
     parser.add_argument("--tasks", action="store_true", help="also print every task")
     args = parser.parse_args(argv)
     results = []
-    print("| run | split | family | tasks | IQM score | median score | stands still | corr(estimate, target) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| run | split | family | tasks | IQM score | median score | stands still | corr(estimate, target) | q(c) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for run_dir in args.run_dirs:
         res = probe_run(run_dir)
         results.append(res)
@@ -105,7 +110,8 @@ def main(argv=None) -> int:
             for name, f in block["families"].items():
                 print(
                     f"| {run_dir} | {split} | {name} | {f['tasks']} | {f['iqm_score']:.3f} | {f['median_score']:.2f} | "
-                    f"{f['stands_still']:.2f} | {f['estimate_target_corr']:.2f} |"
+                    f"{f['stands_still']:.2f} | {f['estimate_target_corr']:.2f} | "
+                    f"{' / '.join(f'{q:.2f}' for q in f['channel_probs'])} |"
                 )
             g = block["families"].get("velocity", {}).get("read_as_goal")
             if g is not None:
