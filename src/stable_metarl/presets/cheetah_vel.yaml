@@ -4,6 +4,10 @@
 # encoder.state_loss_weight 0.01: cheetah-vel's tasks differ only in their rewards, and at weight 1
 # the state decoder's error (about 13 against the reward's 0.3) decided what z encoded: the
 # posterior carried no v* and the return stayed near -200 (docs/findings.md).
+# pearl.kl_weight 4e-5: PEARL's encoder learns from the critic's Bellman error plus this weight
+# times its KL. Cheetah rewards are about 10x smaller than Toy1D's, so at the toy 0.004 the KL
+# outweighed the critic loss 5x and the posterior stayed near the prior (test -118 at 500 k);
+# 4e-5 gives the reference's balance (its KL 0.1 with rewards x5, against x0.1 here): -44.
 env:
   name: cheetah-vel
 encoder:
@@ -21,3 +25,5 @@ train:
   initial_epochs: 2
   warmup_actions: policy
   eval_interval: 5
+pearl:
+  kl_weight: 4.0e-5
