@@ -83,7 +83,7 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     md = results_markdown(suite)
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
     # its caveat, once for both of its rows
-    assert md.count(f"PEARL: its KL weight (pearl.kl_weight={PearlConfig().kl_weight})") == 1
+    assert md.count(f"PEARL: its KL weight (pearl.kl_weight={PearlConfig().kl_weight} on the toy envs") == 1
     assert suite["coverage"]["envs"]["toy1d"]["methods"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
     pilot = aggregate(results, plan=False)  # a pilot's few runs are no plan's part
     assert "coverage" not in pilot and "Plan:" not in results_markdown(pilot)
@@ -160,6 +160,10 @@ def test_pearl_with_the_reference_kl_weight_is_a_method_outside_the_plan():
     assert "pearl_reference_kl" not in PLANNED_METHODS and "pearl" in PLANNED_METHODS
     assert job_config("toy1d", "pearl_reference_kl", 0, {}).pearl.kl_weight == 0.1  # the reference's
     assert job_config("toy1d", "pearl", 0, {}).pearl.kl_weight == PearlConfig().kl_weight != 0.1
+    # the cheetah presets keep the reference's balance at their smaller rewards, and the caveat says so
+    for env in ("cheetah-vel", "cheetah-dir"):
+        assert job_config(env, "pearl", 0, {}).pearl.kl_weight == 4e-5
+    assert "4e-05 in the cheetah presets" in METHODS["pearl"].caveat
 
 
 def test_adopted_run_is_used_as_is_and_a_different_config_is_refused(tmp_path):

@@ -2,7 +2,8 @@
 
 For every evaluation task (test and OOD), over the second half of the final policy's episode:
 the mean of the most likely posterior component (the encoder's estimate of the task parameter,
-in its own units), the mean probability of each task channel q(c), the mean action, the mean velocity reached, and the task's score. Per family it
+in its own units), the mean probability of each task channel q(c), the mean action, the mean
+velocity reached, and the task's score. Per family it
 summarises how often the agent stands still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of
 estimate and target (the latent's sign and scale are the encoder's own, and may differ between
 families). For the velocity family it also checks whether each episode ends where the goal

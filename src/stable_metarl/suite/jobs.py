@@ -54,6 +54,9 @@ class Method:
         return self.planned and self.same_training_as is None
 
 
+#: the cheetah presets' PEARL KL weight, named in PEARL's caveat
+_CHEETAH_PEARL_KL = load_preset("cheetah_vel").pearl.kl_weight
+
 METHODS: dict[str, Method] = {
     "stable": Method("STABLE (equivariant)"),
     "tigr": Method("TIGR/CEMRL-style (trivial group)", {"env.group": "trivial"}, equivariant=False),
@@ -61,9 +64,11 @@ METHODS: dict[str, Method] = {
         "PEARL",
         {"train.algorithm": "pearl", "env.group": "trivial"},
         equivariant=False,
-        caveat=f"its KL weight (pearl.kl_weight={PearlConfig().kl_weight}) is not the reference's 0.1, which goes "
-        "with rewards scaled by 5 where this SAC scales them by 0.1; Toy1D pilots picked it "
-        "(benchmarks/archive/suite_pilots/README.md). The rows with the reference's weight show what it costs",
+        caveat=f"its KL weight (pearl.kl_weight={PearlConfig().kl_weight} on the toy envs, {_CHEETAH_PEARL_KL:g} "
+        "in the cheetah presets) is not the reference's 0.1, which goes with rewards scaled by 5 where this SAC "
+        "scales them by 0.1; Toy1D pilots picked the toy weight (benchmarks/archive/suite_pilots/README.md), and "
+        "the cheetah weight restores the reference's balance of the encoder's critic loss and KL at those smaller "
+        "rewards (docs/baselines.md). The rows with the reference's weight show what it costs",
     ),
     "pearl_reference_kl": Method(
         "PEARL, the reference's KL weight 0.1",
