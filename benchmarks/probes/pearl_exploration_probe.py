@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.pearl import context_sums
+from stable_metarl.algorithms.pearl import context_sums, posterior_mean
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.collection import rollout
 from stable_metarl.eval.evaluator import rollout_results
@@ -37,8 +37,7 @@ def probe_run(run_dir: Path, split: str) -> dict:
     agent = exp.agent
     z0 = torch.zeros(len(tasks), exp.cfg.pearl.latent_dim)
     explore = rollout(agent, agent.belief(z=z0), env, tasks, deterministic=True)
-    precision, weighted_means = context_sums(agent, explore)
-    z = weighted_means / (1.0 + precision)  # the posterior mean, the prior N(0, I) included
+    z = posterior_mean(*context_sums(agent, explore))
     after = rollout_results(exp.env, tasks, rollout(agent, agent.belief(z=z), env, tasks, deterministic=True))
     zero_shot = rollout_results(exp.env, tasks, rollout(agent, agent.belief(), env, tasks, deterministic=True))
     rows = [

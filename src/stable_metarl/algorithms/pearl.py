@@ -135,11 +135,22 @@ class PearlBelief:
         return PearlState(state.weight_sum + 1.0 / var, state.weighted_mean_sum + mean / var)
 
     def encode(self, state: PearlState) -> Readout:
-        z = self.z if self.z is not None else state.weighted_mean_sum / (1.0 + state.weight_sum)
+        z = self.z if self.z is not None else posterior_mean(state.weight_sum, state.weighted_mean_sum)
         return Readout(z, torch.ones(z.shape[0], 1), z[:, None])
 
     def episode_noise(self, state: PearlState) -> torch.Tensor:
         return torch.zeros(state.weight_sum.shape[0], 0)
+
+
+def posterior_mean(weight_sum: torch.Tensor, weighted_mean_sum: torch.Tensor) -> torch.Tensor:
+    """Mean of the product of factors given by their precision and precision-weighted mean sums,
+    with the prior N(0, I) as one more factor."""
+    return weighted_mean_sum / (1.0 + weight_sum)
+
+
+def posterior_std(weight_sum: torch.Tensor) -> torch.Tensor:
+    """Std of that product."""
+    return (1.0 / (1.0 + weight_sum)).sqrt()
 
 
 def context_sums(agent: PearlAgent, ro: Rollout) -> tuple[torch.Tensor, torch.Tensor]:
@@ -221,12 +232,11 @@ class PearlExperiment(ExperimentBase):
         n = self.cfg.pearl.latent_dim
         ctx = (torch.zeros(len(tasks), n), torch.zeros(len(tasks), n))
         for _ in range(self.cfg.pearl.exploration_episodes):
-            z = ctx[1] / (1.0 + ctx[0])
-            z = z + (1.0 / (1.0 + ctx[0])).sqrt() * torch.randn(len(tasks), n)  # posterior sample
+            z = posterior_mean(*ctx) + posterior_std(ctx[0]) * torch.randn(len(tasks), n)  # posterior sample
             episode = rollout(self.agent, self.agent.belief(z=z), env, tasks, deterministic=True)
             w, wm = context_sums(self.agent, episode)
             ctx = (ctx[0] + w, ctx[1] + wm)
-        return ctx[1] / (1.0 + ctx[0]), (1.0 / (1.0 + ctx[0])).sqrt()
+        return posterior_mean(*ctx), posterior_std(ctx[0])
 
     @on_device
     def evaluate(self) -> tuple[dict, dict[str, Rollout]]:
