@@ -1,7 +1,8 @@
 """Cache a trained goal-told oracle's returns on a grid of targets as a MuJoCo task's reference.
 
 The oracle run (``train.policy_input=oracle``) is loaded from its last checkpoint and evaluated
-deterministically on ``--points`` targets spanning the task's training and OOD range; the
+deterministically on targets spanning the task's training and OOD range (``--points`` of
+them along cheetah-vel's velocity; ant-goal: a polar grid over the whole disc); the
 returns go to ``src/stable_metarl/envs/mujoco_oracle_returns.json`` (other tasks' entries kept),
 with the run and the command, and from then on every evaluation of that task reports normalised
 scores (envs/mujoco_references.py).
@@ -24,11 +25,26 @@ from stable_metarl.envs.mujoco_references import ORACLE_FILE
 from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
+#: ant-goal's reference grid: goals on circles of these radii at these angles, the whole disc
+ANT_RADII = np.linspace(0.0, 3.0, 7)
+ANT_ANGLES = np.arange(16) * (2 * np.pi / 16)
+
 #: the targets each task's reference covers: its training range and its OOD side
 GRIDS = {
     "cheetah-vel": lambda n: [Task(0, np.array([v]), "velocity") for v in np.linspace(0.0, 4.0, n)],
     "cheetah-dir": lambda n: [Task(0, np.array([d]), "direction") for d in (-1.0, 1.0)],
+    "ant-goal": lambda n: [
+        Task(0, np.array([r * np.cos(a), r * np.sin(a)]), "goal") for r in ANT_RADII for a in ANT_ANGLES
+    ],
 }
+
+
+def table_entry(env_name: str, tasks: list[Task], returns: list[float]) -> dict:
+    """The cached grid: targets and returns along a 1-D target, or ant-goal's polar grid."""
+    if env_name == "ant-goal":
+        grid = np.asarray(returns, dtype=np.float64).reshape(ANT_RADII.size, ANT_ANGLES.size)
+        return {"radii": ANT_RADII.tolist(), "angles": ANT_ANGLES.tolist(), "returns": grid.tolist()}
+    return {"targets": [float(t.target[0]) for t in tasks], "returns": list(returns)}
 
 
 def main(argv=None) -> int:
@@ -46,8 +62,7 @@ def main(argv=None) -> int:
     results, _ = evaluate(exp.agent, exp.env, {"grid": tasks}, stochastic_first_action=False)
     table = json.loads(ORACLE_FILE.read_text()) if ORACLE_FILE.exists() else {}
     table[cfg.env.name] = {
-        "targets": [float(t.target[0]) for t in tasks],
-        "returns": results["grid"]["returns"],
+        **table_entry(cfg.env.name, tasks, results["grid"]["returns"]),
         "run_dir": args.run_dir.name,
         "seed": cfg.train.seed,
         "env_steps": exp.env_steps,
@@ -57,7 +72,7 @@ def main(argv=None) -> int:
     atomic_write_text(ORACLE_FILE, strict_dumps(table, indent=2) + "\n")
     print(f"{cfg.env.name}: oracle returns at {len(tasks)} targets ({exp.env_steps} env steps) -> {ORACLE_FILE}")
     for t, r in zip(tasks, results["grid"]["returns"], strict=True):
-        print(f"  target {t.target[0]:6.2f}: {r:9.1f}")
+        print(f"  target {np.array2string(t.target, precision=2):>14}: {r:9.1f}")
     return 0
 
 

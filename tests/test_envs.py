@@ -1,3 +1,4 @@
+import json
 import random
 
 import gymnasium as gym
@@ -332,7 +333,6 @@ def test_mujoco_still_returns_by_simulation():
     # the unpowered ant settles a few tenths away from the origin: about -200 |goal|_1
     assert still == pytest.approx(-200 * np.abs(task.target).sum(), rel=0.15)
     assert ant.still_return(task) == still and np.array_equal(ant.get_sim_state(), before)  # cached, env untouched
-    assert ant.oracle_return(task) is None  # no ant oracle cached: returns only
 
 
 def test_cached_oracle_returns_interpolate_along_the_target(tmp_path):
@@ -346,6 +346,36 @@ def test_cached_oracle_returns_interpolate_along_the_target(tmp_path):
     assert interpolated_oracle_return("cheetah-dir", np.array([1.0]), path) is None
     with pytest.raises(ValueError, match="1-D target"):
         interpolated_oracle_return("cheetah-vel", np.array([1.0, 2.0]), path)
+
+
+def test_a_polar_oracle_grid_interpolates_in_radius_and_wrapping_angle(tmp_path):
+    from stable_metarl.envs.mujoco_references import interpolated_oracle_return, oracle_curve
+
+    # returns = 10 * radius + angle index on 2 radii x 4 angles (0, 90, 180, 270 degrees)
+    table = {"radii": [1.0, 3.0], "angles": [0.0, np.pi / 2, np.pi, 1.5 * np.pi]}
+    table["returns"] = [[10.0 * r + i for i in range(4)] for r in table["radii"]]
+    path = tmp_path / "oracle.json"
+    path.write_text(json.dumps({"ant-goal": table}))
+
+    def at(r, degrees):
+        a = np.radians(degrees)
+        return interpolated_oracle_return("ant-goal", np.array([r * np.cos(a), r * np.sin(a)]), path)
+
+    assert at(3.0, 90) == pytest.approx(31.0)  # a grid point
+    assert at(2.0, 180) == pytest.approx(22.0)  # halfway in radius
+    assert at(1.0, 45) == pytest.approx(10.5)  # halfway in angle
+    assert at(1.0, 315) == pytest.approx(11.5)  # between 270 degrees and 360 = 0: the angle wraps
+    assert at(1.0, -45) == pytest.approx(11.5)  # the same goal with a negative angle
+    assert at(0.2, 0) == pytest.approx(10.0) and at(5.0, 0) == pytest.approx(30.0)  # the radii's ends
+    with pytest.raises(ValueError, match="goal in the plane"):
+        interpolated_oracle_return("ant-goal", np.array([1.0]), path)
+    with pytest.raises(ValueError, match="polar grid"):
+        oracle_curve("ant-goal", path)
+    table["returns"] = table["returns"][:1]
+    bad = tmp_path / "bad.json"  # another file: tables are cached per path
+    bad.write_text(json.dumps({"ant-goal": table}))
+    with pytest.raises(ValueError, match=r"returns of shape \(1, 4\), expected \(2, 4\)"):
+        interpolated_oracle_return("ant-goal", np.array([1.0, 0.0]), bad)
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

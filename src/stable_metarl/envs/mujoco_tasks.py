@@ -296,6 +296,7 @@ class AntGoal(_MetaMujoco, AntEnv):
 
     OBS_DIM = 34
     reads_contact_forces = True
+    reference_name = "ant-goal"
 
     def __init__(self, horizon: int = 200, **kwargs) -> None:
         AntEnv.__init__(

@@ -19,6 +19,7 @@ PLANNED_SEEDS: dict[str, int] = {
     "toy1d-nonstationary": 5,
     "cheetah-vel": 3,
     "cheetah-dir": 3,
+    "ant-goal": 3,
 }
 
 

@@ -128,6 +128,7 @@ ENVS: dict[str, str] = {
     "toy1d-nonstationary": "toy1d_nonstationary",
     "cheetah-vel": "cheetah_vel",
     "cheetah-dir": "cheetah_dir",
+    "ant-goal": "ant_goal",
 }
 
 

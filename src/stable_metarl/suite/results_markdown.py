@@ -23,7 +23,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
         "",
         f"Generated from `benchmarks/results/suite.json` by `{command}`; do not edit by hand.",
         "Scores are normalised (0 = standing still, 1 = the oracle that knows the task); a MuJoCo",
-        "task's oracle is an agent told its task (cheetah-vel's v*, cheetah-dir's direction), trained",
+        "task's oracle is an agent told its task (cheetah-vel's v*, cheetah-dir's direction, ant-goal's goal), trained",
         "once and cached (`docs/benchmarks.md`). IQM and 95 %",
         "stratified-bootstrap CIs are over seeds and evaluation tasks of the final policy; stability",
         "is the mean of the last 20 % of evaluations over the peak, median over seeds (min), over the",
