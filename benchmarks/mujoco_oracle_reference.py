@@ -7,7 +7,7 @@ returns go to ``src/stable_metarl/envs/mujoco_oracle_returns.json`` (other tasks
 with the run and the command, and from then on every evaluation of that task reports normalised
 scores (envs/mujoco_references.py).
 
-    python benchmarks/mujoco_oracle_reference.py RUN_DIR [--points 41]
+    python benchmarks/mujoco_oracle_reference.py RUN_DIR [--points 41] [--repeats 1]
 """
 
 from __future__ import annotations
@@ -51,6 +51,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--points", type=int, default=41)
+    parser.add_argument(
+        "--repeats", type=int, default=1, help="episodes per target, each from its own reset; the mean is cached"
+    )
     args = parser.parse_args(argv)
     exp = load_experiment(args.run_dir, device="cpu")
     cfg = exp.cfg
@@ -58,21 +61,25 @@ def main(argv=None) -> int:
         parser.error(f"{args.run_dir}: train.policy_input={cfg.train.policy_input!r}, expected 'oracle'")
     if cfg.env.name not in GRIDS:
         parser.error(f"{args.run_dir}: env {cfg.env.name!r} has no reference grid; expected one of {sorted(GRIDS)}")
+    if args.repeats < 1:
+        parser.error(f"--repeats={args.repeats}: expected an integer >= 1")
     tasks = GRIDS[cfg.env.name](args.points)
-    results, _ = evaluate(exp.agent, exp.env, {"grid": tasks}, stochastic_first_action=False)
+    results, _ = evaluate(exp.agent, exp.env, {"grid": tasks * args.repeats}, stochastic_first_action=False)
+    returns = np.asarray(results["grid"]["returns"]).reshape(args.repeats, len(tasks)).mean(axis=0).tolist()
     table = json.loads(ORACLE_FILE.read_text()) if ORACLE_FILE.exists() else {}
     table[cfg.env.name] = {
-        **table_entry(cfg.env.name, tasks, results["grid"]["returns"]),
+        **table_entry(cfg.env.name, tasks, returns),
+        "repeats": args.repeats,
         "run_dir": args.run_dir.name,
         "seed": cfg.train.seed,
         "env_steps": exp.env_steps,
-        "command": "python benchmarks/mujoco_oracle_reference.py RUN_DIR",
+        "command": f"python benchmarks/mujoco_oracle_reference.py RUN_DIR --repeats {args.repeats}",
         "config": cfg.to_dict(),  # the oracle run's whole config: how to train it again
     }
     atomic_write_text(ORACLE_FILE, strict_dumps(table, indent=2) + "\n")
     print(f"{cfg.env.name}: oracle returns at {len(tasks)} targets ({exp.env_steps} env steps) -> {ORACLE_FILE}")
-    for t, r in zip(tasks, results["grid"]["returns"], strict=True):
-        print(f"  target {np.array2string(t.target, precision=2):>14}: {r:9.1f}")
+    for t, r in zip(tasks, returns, strict=True):
+        print(f"  target ({', '.join(f'{v:5.2f}' for v in t.target)}): {r:9.1f}")
     return 0
 
 
