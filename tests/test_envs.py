@@ -330,9 +330,14 @@ def test_mujoco_still_returns_by_simulation():
     before = ant.get_sim_state()
     task = ant.sample_tasks(1, "ood", 0)[0]
     still = ant.still_return(task)
-    # the unpowered ant settles a few tenths away from the origin: about -200 |goal|_1
-    assert still == pytest.approx(-200 * np.abs(task.target).sum(), rel=0.15)
+    # from the noise-free pose the unpowered ant stays on the origin: -200 |goal|_1 and a little
+    # contact cost, the same for every image of the goal under D4 (from a noisy reset it would
+    # settle a few tenths off the origin, nearer one quadrant's goals)
+    assert -200 * np.abs(task.target).sum() - 5.0 < still < -200 * np.abs(task.target).sum()
     assert ant.still_return(task) == still and np.array_equal(ant.get_sim_state(), before)  # cached, env untouched
+    x, y = task.target
+    for image in ([-x, y], [y, x], [-y, -x], [x, -y]):
+        assert ant.still_return(Task(0, np.array(image), "goal")) == pytest.approx(still, abs=1e-6)
 
 
 def test_cached_oracle_returns_interpolate_along_the_target(tmp_path):
@@ -412,3 +417,20 @@ def test_the_cached_cheetah_vel_oracle_beats_standing_still_on_every_target():
     for v, r in zip(targets[1::5], returns[1::5], strict=True):
         task = Task(0, np.array([v]), "velocity")
         assert r > env.still_return(task) and env.oracle_return(task) == pytest.approx(r)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_the_cached_ant_goal_oracle_beats_standing_still_on_every_split_and_quadrant():
+    ant = make_env("ant-goal")
+    # what a split's scores divide by (one range per split) must be a gain, in every quadrant:
+    # the training quadrant's test goals, and the OOD goals by the quadrant they lie in
+    ood = ant.sample_tasks(60, "ood", 0)
+    quadrant = [int(np.arctan2(t.target[1], t.target[0]) % (2 * np.pi) // (np.pi / 2)) for t in ood]
+    groups = [ant.sample_tasks(20, "test", 0)] + [[t for t, q in zip(ood, quadrant) if q == k] for k in (1, 2, 3)]
+    gains = []
+    for tasks in groups:
+        assert len(tasks) >= 10
+        gains.append(np.mean([ant.oracle_return(t) - ant.still_return(t) for t in tasks]))
+    assert min(gains) > 0, gains
+    # the oracle is D4-equivariant: its gain is about the same in each quadrant
+    assert max(gains) < 2 * min(gains), gains

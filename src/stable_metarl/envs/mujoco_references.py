@@ -1,6 +1,7 @@
 """Reference returns of the MuJoCo meta-tasks, so that their scores are normalised like the toy ones.
 
-- Standing still: the return of the zero action from the env's seed-0 reset, by simulation.
+- Standing still: the return of the zero action from the env's seed-0 reset, by simulation
+  (ant-goal: from the noise-free initial pose, so that the reference is D4-symmetric).
 - The oracle: a goal-told SAC agent trained once (``benchmarks/mujoco_oracle_reference.py``). Its
   returns on a grid of targets are cached in ``mujoco_oracle_returns.json`` beside this file, with
   the command and run that made them; a task's oracle return is interpolated along its target
@@ -73,7 +74,8 @@ def polar_interpolate(radii, angles, values, goal: np.ndarray) -> float:
 
 
 def simulated_still_return(env_cls, horizon: int, task) -> float:
-    """Return of the zero action over one episode of ``task`` from the seed-0 reset."""
+    """Return of the zero action over one episode of ``task`` from the seed-0 reset (of the env
+    built with the class's ``still_env_kwargs``)."""
     env = _scratch_env(env_cls, horizon)
     env.reset(seed=0, options={"task": task})
     total, done = 0.0, False
@@ -87,5 +89,6 @@ def simulated_still_return(env_cls, horizon: int, task) -> float:
 
 @lru_cache(maxsize=8)
 def _scratch_env(env_cls, horizon: int):
-    """One instance per class for reference rollouts, so that an env's own state is never touched."""
-    return env_cls(horizon=horizon)
+    """One instance per class for reference rollouts, so that an env's own state is never touched;
+    built with the class's ``still_env_kwargs``."""
+    return env_cls(horizon=horizon, **getattr(env_cls, "still_env_kwargs", {}))

@@ -46,6 +46,8 @@ class _MetaMujoco(TaskHolder):
     reads_contact_forces: bool = False
     #: the key of this task's cached oracle returns (envs/mujoco_references.py); None: none cached
     reference_name: str | None = None
+    #: constructor keywords of the env whose zero-action episode is the standing-still reference
+    still_env_kwargs: dict = {}
     #: scores divide by the split's mean oracle-minus-still range, not each task's (the evaluator)
     score_range = "split"
 
@@ -297,6 +299,10 @@ class AntGoal(_MetaMujoco, AntEnv):
     OBS_DIM = 34
     reads_contact_forces = True
     reference_name = "ant-goal"
+    #: standing still from the noise-free pose: the unpowered ant then stays on the origin, where
+    #: from a noisy reset it settles a few tenths off it (seed 0: (0.21, 0.18)), which favours one
+    #: quadrant's goals over the opposite one's by about 150 of return
+    still_env_kwargs = {"reset_noise_scale": 0.0}
 
     def __init__(self, horizon: int = 200, **kwargs) -> None:
         AntEnv.__init__(
