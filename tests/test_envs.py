@@ -426,7 +426,9 @@ def test_the_cached_ant_goal_oracle_beats_standing_still_on_every_split_and_quad
     # the training quadrant's test goals, and the OOD goals by the quadrant they lie in
     ood = ant.sample_tasks(60, "ood", 0)
     quadrant = [int(np.arctan2(t.target[1], t.target[0]) % (2 * np.pi) // (np.pi / 2)) for t in ood]
-    groups = [ant.sample_tasks(20, "test", 0)] + [[t for t, q in zip(ood, quadrant) if q == k] for k in (1, 2, 3)]
+    groups = [ant.sample_tasks(20, "test", 0)] + [
+        [t for t, q in zip(ood, quadrant, strict=True) if q == k] for k in (1, 2, 3)
+    ]
     gains = []
     for tasks in groups:
         assert len(tasks) >= 10
