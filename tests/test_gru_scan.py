@@ -108,4 +108,5 @@ def test_equivariant_gru_single_step_while_acting_equals_the_sequence_pass(dtype
         for t in range(x.shape[1]):
             out, h = gru(x[:, t : t + 1], h)
             assert out.shape == (6, 1, hidden.dim)
-            assert torch.equal(h, seq[:, t]), (t, (h - seq[:, t]).abs().max())
+            # equal up to a few ulps: CPUs differ in how they round the two paths' matmuls
+            torch.testing.assert_close(h, seq[:, t], rtol=0, atol=4 * torch.finfo(dtype).eps, msg=str(t))
