@@ -6,9 +6,12 @@ encoder's precision limits the score; a small decoded error with a large stay er
 
 With ``--elbo-steps N`` it then takes N more ELBO steps on the run's replay (at ``--elbo-lr``, the
 run's encoder lr if not given), with the policy unchanged, and measures again: whether more or
-slower ELBO training would sharpen the inference.
+slower ELBO training would sharpen the inference. With ``--sac-epochs N`` it instead takes N more
+epochs of SAC updates alone (encoder and replay unchanged) and measures after each: whether the
+policy, given encodings that stop moving, comes closer to the decoded goal.
 
-    python benchmarks/probes/toy2d_goal_precision.py RUN_DIR [--elbo-steps N] [--elbo-lr LR] [--out FILE]
+    python benchmarks/probes/toy2d_goal_precision.py RUN_DIR [--elbo-steps N] [--elbo-lr LR]
+        [--sac-epochs N] [--out FILE]
 """
 
 from __future__ import annotations
@@ -48,8 +51,13 @@ def main(argv=None) -> int:
     parser.add_argument("run_dir")
     parser.add_argument("--elbo-steps", type=int, default=0, help="ELBO steps after the first measurement")
     parser.add_argument("--elbo-lr", type=float, help="their learning rate (default: the run's encoder.lr)")
+    parser.add_argument("--sac-epochs", type=int, default=0, help="SAC-only epochs after the first measurement")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args(argv)
+    if args.elbo_steps and args.sac_epochs:
+        parser.error(
+            "--elbo-steps and --sac-epochs: expected one of them, each is measured against the run as it ended"
+        )
     exp = load_experiment(args.run_dir)
     record = {"run_dir": Path(args.run_dir).name, "grid_spacing": 2 * GRID_BOUND / (GRID_POINTS - 1)}
     record |= measure(exp)
@@ -62,6 +70,12 @@ def main(argv=None) -> int:
             exp.elbo.step(exp.replay)
         print(f"after {args.elbo_steps} more ELBO steps at lr {lr:g}:")
         record["after_elbo_steps"] = {"steps": args.elbo_steps, "lr": lr, **measure(exp)}
+    if args.sac_epochs:
+        record["after_sac_epochs"] = []
+        for k in range(args.sac_epochs):
+            exp.train_policy()
+            print(f"after {k + 1} SAC-only epochs:")
+            record["after_sac_epochs"].append({"epochs": k + 1, **measure(exp)})
     if args.out:
         atomic_write_text(args.out, strict_dumps(record, indent=1) + "\n")
     return 0
@@ -77,11 +91,20 @@ def measure(exp) -> dict:
         decoded = decoded_goals_2d(exp.agent, ro)
         stay = ro.next_obs[:, -50:, :2].cpu().numpy().mean(1)
         dist = lambda a, b: np.linalg.norm(a - b, axis=1)  # noqa: E731
+        # the stay error split along the straight path from the start (the origin) to the goal
+        # and across it: rewards seen on that path pin the distance along it to first order, an
+        # offset across it only to second order
+        heading = goals / np.maximum(np.linalg.norm(goals, axis=1, keepdims=True), 1e-9)
+        miss = stay - goals
+        along = (miss * heading).sum(1)
+        across = miss[:, 0] * heading[:, 1] - miss[:, 1] * heading[:, 0]
         record[split] = {
             "score": results[split]["score"],
             "mean_decoded_goal_error": float(dist(decoded, goals).mean()),
             "mean_stay_goal_distance": float(dist(stay, goals).mean()),
             "mean_stay_decoded_distance": float(dist(stay, decoded).mean()),
+            "mean_stay_error_along_path": float(np.abs(along).mean()),
+            "mean_stay_error_across_path": float(np.abs(across).mean()),
             "tasks": [
                 {"goal": g.tolist(), "decoded": d.tolist(), "stay": s.tolist(), "score": float(sc)}
                 for g, d, s, sc in zip(goals, decoded, stay, results[split]["scores"], strict=True)
@@ -91,7 +114,8 @@ def measure(exp) -> dict:
         print(
             f"{split}: score {r['score']:.3f}  decoded goal {r['mean_decoded_goal_error']:.2f} from the goal, "
             f"the agent {r['mean_stay_goal_distance']:.2f} from the goal and "
-            f"{r['mean_stay_decoded_distance']:.2f} from the decoded goal"
+            f"{r['mean_stay_decoded_distance']:.2f} from the decoded goal ({r['mean_stay_error_along_path']:.2f} "
+            f"along the path from the start, {r['mean_stay_error_across_path']:.2f} across it)"
         )
     return record
 
