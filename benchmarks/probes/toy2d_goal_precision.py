@@ -30,20 +30,34 @@ from stable_metarl.utils.io import atomic_write_text, strict_dumps
 GRID_BOUND, GRID_POINTS = 12.0, 121
 
 
+def _final_belief(agent, rollout) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, 2) mean and (B, C) one-hot channel of the most likely component after the episode."""
+    probs, means = rollout.posterior_probs[:, -1], rollout.component_means[:, -1]  # (B, M), (B, M, 2)
+    best = probs.argmax(-1)
+    z = means[torch.arange(len(best)), best]
+    return z, torch.nn.functional.one_hot(best // agent.spaces.num_clusters, agent.spaces.num_channels).to(z)
+
+
 @torch.no_grad()
 def decoded_goals_2d(agent, rollout) -> np.ndarray:
     """(B, 2): the reward decoder's peak on a grid, for the most likely component after the episode."""
     axis = torch.linspace(-GRID_BOUND, GRID_BOUND, GRID_POINTS)
     grid = torch.stack(torch.meshgrid(axis, axis, indexing="ij"), -1).reshape(-1, 2)
-    probs, means = rollout.posterior_probs[:, -1], rollout.component_means[:, -1]  # (B, M), (B, M, 2)
-    best = probs.argmax(-1)
-    z = means[torch.arange(len(best)), best]
-    channel = torch.nn.functional.one_hot(best // agent.spaces.num_clusters, agent.spaces.num_channels).to(z)
     out = []
-    for zb, cb in zip(z, channel, strict=True):
+    for zb, cb in zip(*_final_belief(agent, rollout), strict=True):
         _, reward = agent.decoder(grid, torch.zeros_like(grid), cb.expand(len(grid), -1), zb.expand(len(grid), -1))
         out.append(grid[reward.argmax()].numpy())
     return np.array(out)
+
+
+@torch.no_grad()
+def predicted_rewards(agent, rollout, points: np.ndarray) -> np.ndarray:
+    """(B,): the reward the decoder predicts for standing still at each episode's point, given the
+    same final belief: does the inference explain the rewards the agent sees where it stays?"""
+    z, channel = _final_belief(agent, rollout)
+    s = torch.as_tensor(points, dtype=z.dtype)
+    _, reward = agent.decoder(s, torch.zeros_like(s), channel, z)
+    return reward.numpy()
 
 
 def main(argv=None) -> int:
@@ -90,6 +104,8 @@ def measure(exp) -> dict:
         goals = np.array([np.asarray(t.target, dtype=np.float64) for t in exp.eval_tasks[split]])
         decoded = decoded_goals_2d(exp.agent, ro)
         stay = ro.next_obs[:, -50:, :2].cpu().numpy().mean(1)
+        seen = ro.rew[:, -50:].cpu().numpy().mean(1)  # the rewards where it stays
+        predicted = predicted_rewards(exp.agent, ro, stay)
         dist = lambda a, b: np.linalg.norm(a - b, axis=1)  # noqa: E731
         # the stay error split along the straight path from the start (the origin) to the goal
         # and across it: rewards seen on that path pin the distance along it to first order, an
@@ -105,9 +121,20 @@ def measure(exp) -> dict:
             "mean_stay_decoded_distance": float(dist(stay, decoded).mean()),
             "mean_stay_error_along_path": float(np.abs(along).mean()),
             "mean_stay_error_across_path": float(np.abs(across).mean()),
+            "mean_reward_seen_at_stay": float(seen.mean()),
+            "mean_reward_predicted_at_stay": float(predicted.mean()),
             "tasks": [
-                {"goal": g.tolist(), "decoded": d.tolist(), "stay": s.tolist(), "score": float(sc)}
-                for g, d, s, sc in zip(goals, decoded, stay, results[split]["scores"], strict=True)
+                {
+                    "goal": g.tolist(),
+                    "decoded": d.tolist(),
+                    "stay": s.tolist(),
+                    "reward_seen_at_stay": float(rs),
+                    "reward_predicted_at_stay": float(rp),
+                    "score": float(sc),
+                }
+                for g, d, s, rs, rp, sc in zip(
+                    goals, decoded, stay, seen, predicted, results[split]["scores"], strict=True
+                )
             ],
         }
         r = record[split]
@@ -115,7 +142,8 @@ def measure(exp) -> dict:
             f"{split}: score {r['score']:.3f}  decoded goal {r['mean_decoded_goal_error']:.2f} from the goal, "
             f"the agent {r['mean_stay_goal_distance']:.2f} from the goal and "
             f"{r['mean_stay_decoded_distance']:.2f} from the decoded goal ({r['mean_stay_error_along_path']:.2f} "
-            f"along the path from the start, {r['mean_stay_error_across_path']:.2f} across it)"
+            f"along the path from the start, {r['mean_stay_error_across_path']:.2f} across it); reward there "
+            f"{r['mean_reward_seen_at_stay']:.2f}, predicted {r['mean_reward_predicted_at_stay']:.2f}"
         )
     return record
 
