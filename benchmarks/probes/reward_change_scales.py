@@ -37,15 +37,16 @@ def measure(env_name: str, held: bool, num_tasks: int, seed: int = 0) -> dict:
                 action = rng.uniform(-1, 1, size=env.action_space.shape)
             nxt, r, term, trunc, _ = env.step(action)
             done = term or trunc
-            terms = (-np.abs(nxt[:d] - goal).sum(), -0.1 * float(np.sum(action**2)), r)
+            # ant-goal's reward terms: -L1(xy - goal) and -0.1 |a|^2
+            terms = (-np.abs(nxt[:d] - goal).sum(), -0.1 * float(np.sum(action**2)))
             if prev is not None:
                 step = np.abs(nxt[:d] - obs[:d])
                 shift.append(step.mean())
-                change.append(abs(r - prev[2]))
-                product.append((step * abs(r - prev[2])).mean())
-                dist_change.append(abs(terms[0] - prev[0]))
-                ctrl_change.append(abs(terms[1] - prev[1]))
-            prev, obs = terms, nxt
+                change.append(abs(r - prev[0]))
+                product.append((step * abs(r - prev[0])).mean())
+                dist_change.append(abs(terms[0] - prev[1][0]))
+                ctrl_change.append(abs(terms[1] - prev[1][1]))
+            prev, obs = (r, terms), nxt
     out = {
         "env": env_name,
         "held_actions": held,
