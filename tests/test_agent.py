@@ -451,6 +451,24 @@ def test_segment_decoding_stays_inside_the_task_that_was_active():
     assert (rb.segment == 0).all()
 
 
+def test_mixed_decoding_takes_the_last_steps_and_steps_from_the_whole_episode():
+    agent, _ = small_agent(**{"encoder.decode": "mixed", "encoder.window": 8})
+    rb = filled_replay(agent, episodes=2, horizon=30)
+    torch.manual_seed(1)
+    rows, times = torch.tensor([0, 1] * 200), torch.tensor([20, 2] * 200)
+    tg = ElboTrainer(agent, agent.cfg.encoder).decode_targets(rb, rows, times)
+    obs = rb.obs[rows][:, :, 0]  # (N, H); the replay's observations are distinct
+    steps = (tg.s[:, :, 0, None] == obs[:, None, :]).float().argmax(-1)  # (N, T)
+    # the last 4 columns: the 4 steps up to t, masked where they would precede the episode
+    assert (steps[rows == 0, 4:] == torch.arange(17, 21)).all() and tg.mask[rows == 0].all()
+    assert (tg.mask[rows == 1, 4:] == torch.tensor([False, True, True, True])).all()
+    assert (steps[rows == 1, 5:] == torch.arange(0, 3)).all()
+    # the first 4: any step of the episode, the future included, never masked
+    anywhere = steps[:, :4]
+    assert tg.mask[:, :4].all() and anywhere.min() == 0 and anywhere.max() == 29
+    assert (anywhere[rows == 0] > 20).any()
+
+
 def test_gradients_reach_encoder_only_from_elbo():
     agent, _ = small_agent()
     rb = filled_replay(agent)

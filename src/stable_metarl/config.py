@@ -53,7 +53,9 @@ class EncoderConfig:
     tie_orbits: bool = False  #: experimental: one mean per orbit, J-transformed per cluster (did not help)
     decoder_hidden: int = 64  #: width of the state and reward decoders
     scale_decoder: bool = False  #: the decoders work in the input-scaled units too
-    decode: str = "trajectory"  #: steps decoded: last | window | episode | trajectory (future too) | segment (NS)
+    #: steps decoded: last | window | episode | trajectory (future too) | mixed (half window, half
+    #: trajectory) | segment (NS)
+    decode: str = "trajectory"
     objective: str = "em"  #: mixture fit: em (corrects a confident wrong side) | elbo | marginal | both
     symlog_rewards: bool = False  #: the reward decoder predicts sign(r) log(1 + |r|)
     lr: float = 3e-3  #: encoder/decoder learning rate (one of the report's key parameters)
@@ -153,7 +155,7 @@ class ExperimentConfig:
         ``train.device`` (a saved config is read anywhere, training needs the device)."""
         choices = {
             "env.group": (self.env.group, ("declared", "trivial")),
-            "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory", "segment")),
+            "encoder.decode": (self.encoder.decode, ("last", "window", "episode", "trajectory", "mixed", "segment")),
             "encoder.context": (self.encoder.context, ("episode", "window")),
             "encoder.objective": (self.encoder.objective, ("elbo", "marginal", "both", "em")),
             "train.algorithm": (self.train.algorithm, ("stable", "pearl")),
@@ -240,7 +242,7 @@ class ExperimentConfig:
                 f"encoder.latent_dim={enc.latent_dim}: expected {facts.parameter_dim}, the dimension of "
                 f"{self.env.name}'s task parameter (the latent transforms like it)"
             )
-        if facts.nonstationary and enc.decode in ("episode", "trajectory") and tr.algorithm == "stable":
+        if facts.nonstationary and enc.decode in ("episode", "trajectory", "mixed") and tr.algorithm == "stable":
             raise ConfigError(
                 f"encoder.decode={enc.decode!r} assumes one task per episode, but env.name={self.env.name!r} "
                 "changes the task inside it: use 'segment', 'window' or 'last'"

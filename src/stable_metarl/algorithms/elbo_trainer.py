@@ -39,6 +39,17 @@ class ElboTrainer:
             idx = (frac * (times[:, None] + 1).float()).long()
         elif mode == "trajectory":  # any step of the whole episode, past or future (VariBAD)
             idx = torch.randint(0, replay.horizon, (times.shape[0], T))
+        elif mode == "mixed":  # the last T // 2 steps, and the rest from anywhere in the episode:
+            # the recent steps pin the belief to the rewards where the agent is, the others keep
+            # it explaining the whole path (which carries the goal's direction)
+            recent = T // 2
+            idx = torch.cat(
+                [
+                    torch.randint(0, replay.horizon, (times.shape[0], T - recent)),
+                    times[:, None] + torch.arange(-recent + 1, 1)[None],
+                ],
+                dim=1,
+            )
         else:  # "segment": any step, past or future, while the same task was active (non-stationary)
             idx = replay.segment_steps(rows, times, T)
         valid = idx >= 0
