@@ -5,8 +5,8 @@ With a constant encoder lr (``encoder.lr_decay`` 1), nothing in a run depends on
 one: its curve cut at N epochs' env steps (N must be an evaluation epoch, as the last epoch
 always is). From each cut curve, per seed and split: the final score, the last 20 % of
 evaluations and the stability ratio (``eval.metrics.stability``, as the suite computes them), the
-first evaluation >= 0.9, and the wall clock at the cut. Task scores are only stored for the last
-evaluation, so no task IQM is given.
+first evaluation >= 0.9, and the wall clock at the cut (older results kept none). Task scores
+are only stored for the last evaluation, so no task IQM is given.
 
     python benchmarks/probes/shorter_budget.py --env toy1d --method stable --epochs 16 [--out FILE]
 """
@@ -35,8 +35,12 @@ def cut(result: dict, epochs: int) -> dict:
             f"--epochs {epochs}: not an evaluation epoch of seed {result['seed']} ({result['eval_epochs']})"
         )
     n = result["eval_epochs"].index(epochs) + 1
-    steps = result["eval_env_steps"][:n]
-    out = {"seed": result["seed"], "env_steps": steps[-1], "wall_clock_s": result["eval_wall_clock_s"][n - 1]}
+    if "eval_env_steps" in result:
+        steps, wall = result["eval_env_steps"][:n], result["eval_wall_clock_s"][n - 1]
+    else:  # older results: every epoch collects the same env steps, and no wall clock was kept per evaluation
+        per_epoch = result["env_steps"] / result["eval_epochs"][-1]
+        steps, wall = [round(e * per_epoch) for e in result["eval_epochs"][:n]], None
+    out = {"seed": result["seed"], "env_steps": steps[-1], "wall_clock_s": wall}
     for split in ("test", "ood"):
         curve = result[split]["curve"][:n]
         first = next((s for s, v in zip(steps, curve, strict=True) if v >= 0.9), None)
@@ -80,8 +84,9 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|")
     for r in rows:
         t, o = r["test"], r["ood"]
+        wall = "—" if r["wall_clock_s"] is None else f"{r['wall_clock_s']:.0f} s"
         print(
-            f"| {r['seed']} | {r['wall_clock_s']:.0f} s | {t['final']:.3f} / {o['final']:.3f} | "
+            f"| {r['seed']} | {wall} | {t['final']:.3f} / {o['final']:.3f} | "
             f"{t['last_window']:.3f} / {o['last_window']:.3f} | {t['stability']:.3f} / {o['stability']:.3f} |"
         )
     m = medians
