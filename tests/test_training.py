@@ -272,8 +272,9 @@ def test_replay_keeps_which_task_of_a_schedule_was_active():
     exp.run_epoch()  # collection, then ELBO steps that decode within segments
     steps = torch.arange(exp.replay.horizon)
     assert torch.equal(exp.replay.segment[: exp.replay.size], (steps // exp.env.period).expand(exp.replay.size, -1))
-    with pytest.raises(ConfigError, match="use 'segment', 'window' or 'last'"):
-        StableExperiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": "trajectory"}))
+    for decode in ("trajectory", "mixed"):  # both decode steps of another task's segment
+        with pytest.raises(ConfigError, match="use 'segment', 'window' or 'last'"):
+            StableExperiment(tiny_cfg(**{"env.name": "toy1d-nonstationary", "encoder.decode": decode}))
 
 
 @pytest.mark.parametrize(

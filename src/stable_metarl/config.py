@@ -53,8 +53,8 @@ class EncoderConfig:
     tie_orbits: bool = False  #: experimental: one mean per orbit, J-transformed per cluster (did not help)
     decoder_hidden: int = 64  #: width of the state and reward decoders
     scale_decoder: bool = False  #: the decoders work in the input-scaled units too
-    #: steps decoded: last | window | episode | trajectory (future too) | mixed (half window, half
-    #: trajectory) | segment (NS)
+    #: steps decoded: last | window | episode | trajectory (future too) | segment (NS) | mixed
+    #: (experimental: half window, half trajectory; no better than either on Toy2D)
     decode: str = "trajectory"
     objective: str = "em"  #: mixture fit: em (corrects a confident wrong side) | elbo | marginal | both
     symlog_rewards: bool = False  #: the reward decoder predicts sign(r) log(1 + |r|)
