@@ -5,8 +5,9 @@ With a constant encoder lr (``encoder.lr_decay`` 1), nothing in a run depends on
 one: its curve cut at N epochs' env steps (N must be an evaluation epoch, as the last epoch
 always is). From each cut curve, per seed and split: the final score, the last 20 % of
 evaluations and the stability ratio (``eval.metrics.stability``, as the suite computes them), the
-first evaluation >= 0.9, and the wall clock at the cut (older results kept none). Task scores
-are only stored for the last evaluation, so no task IQM is given.
+first evaluations >= 0.8 and >= 0.9 (their median counts a seed that never got there as infinitely
+late, as the suite does), and the wall clock at the cut (older results kept none). Task scores are
+only stored for the last evaluation, so no task IQM is given.
 
     python benchmarks/probes/shorter_budget.py --env toy1d --method stable --epochs 16 [--out FILE]
 """
@@ -43,13 +44,14 @@ def cut(result: dict, epochs: int) -> dict:
     out = {"seed": result["seed"], "env_steps": steps[-1], "wall_clock_s": wall}
     for split in ("test", "ood"):
         curve = result[split]["curve"][:n]
-        first = next((s for s, v in zip(steps, curve, strict=True) if v >= 0.9), None)
+        first = {t: next((s for s, v in zip(steps, curve, strict=True) if v >= t), None) for t in (0.8, 0.9)}
         st = stability(curve)
         out[split] = {
             "final": curve[-1],
             "last_window": st["last_window"],
             "stability": st["stability"],
-            "first_0.9_env_steps": first,
+            "first_0.8_env_steps": first[0.8],
+            "first_0.9_env_steps": first[0.9],
         }
     return out
 
@@ -71,6 +73,10 @@ def main(argv=None) -> int:
         split: {k: float(np.median([r[split][k] for r in rows])) for k in ("final", "last_window", "stability")}
         for split in ("test", "ood")
     }
+    for split in ("test", "ood"):
+        for key in ("first_0.8_env_steps", "first_0.9_env_steps"):
+            late = np.median([np.inf if r[split][key] is None else r[split][key] for r in rows])
+            medians[split][key] = None if np.isinf(late) else float(late)
     out = {
         "env": args.env,
         "method": args.method,
@@ -94,6 +100,8 @@ def main(argv=None) -> int:
         f"| median | | {m['test']['final']:.3f} / {m['ood']['final']:.3f} | {m['test']['last_window']:.3f} / "
         f"{m['ood']['last_window']:.3f} | {m['test']['stability']:.3f} / {m['ood']['stability']:.3f} |"
     )
+    for key in ("first_0.8_env_steps", "first_0.9_env_steps"):
+        print(f"median {key}, test / OOD: {m['test'][key]} / {m['ood'][key]}")
     if args.out:
         atomic_write_text(args.out, strict_dumps(out, indent=2))
         print(f"wrote {args.out}")
