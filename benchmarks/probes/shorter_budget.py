@@ -21,10 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from stable_metarl.eval.metrics import stability
+from stable_metarl.eval.metrics import median_time_to_threshold, stability, time_to_threshold
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 SUITE = Path(__file__).resolve().parents[1] / "results" / "suite"
+THRESHOLDS = (0.8, 0.9)  # the suite's 0.9, and 0.8 for envs where few seeds reach 0.9
 
 
 def cut(result: dict, epochs: int) -> dict:
@@ -44,14 +45,13 @@ def cut(result: dict, epochs: int) -> dict:
     out = {"seed": result["seed"], "env_steps": steps[-1], "wall_clock_s": wall}
     for split in ("test", "ood"):
         curve = result[split]["curve"][:n]
-        first = {t: next((s for s, v in zip(steps, curve, strict=True) if v >= t), None) for t in (0.8, 0.9)}
+        first = time_to_threshold(curve, steps, thresholds=THRESHOLDS)
         st = stability(curve)
         out[split] = {
             "final": curve[-1],
             "last_window": st["last_window"],
             "stability": st["stability"],
-            "first_0.8_env_steps": first[0.8],
-            "first_0.9_env_steps": first[0.9],
+            **{f"first_{t:g}_env_steps": first[f"{t:g}"]["env_steps"] for t in THRESHOLDS},
         }
     return out
 
@@ -73,10 +73,10 @@ def main(argv=None) -> int:
         split: {k: float(np.median([r[split][k] for r in rows])) for k in ("final", "last_window", "stability")}
         for split in ("test", "ood")
     }
+    keys = [f"first_{t:g}_env_steps" for t in THRESHOLDS]
     for split in ("test", "ood"):
-        for key in ("first_0.8_env_steps", "first_0.9_env_steps"):
-            late = np.median([np.inf if r[split][key] is None else r[split][key] for r in rows])
-            medians[split][key] = None if np.isinf(late) else float(late)
+        for key in keys:
+            medians[split][key] = median_time_to_threshold([r[split] for r in rows], key)["median"]
     out = {
         "env": args.env,
         "method": args.method,
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
         f"| median | | {m['test']['final']:.3f} / {m['ood']['final']:.3f} | {m['test']['last_window']:.3f} / "
         f"{m['ood']['last_window']:.3f} | {m['test']['stability']:.3f} / {m['ood']['stability']:.3f} |"
     )
-    for key in ("first_0.8_env_steps", "first_0.9_env_steps"):
+    for key in keys:
         print(f"median {key}, test / OOD: {m['test'][key]} / {m['ood'][key]}")
     if args.out:
         atomic_write_text(args.out, strict_dumps(out, indent=2))
