@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from stable_metarl.eval.metrics import median_time_to_threshold, stability, time_to_threshold
+from stable_metarl.suite.aggregate import result_eval_env_steps
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 SUITE = Path(__file__).resolve().parents[1] / "results" / "suite"
@@ -37,11 +38,8 @@ def cut(result: dict, epochs: int) -> dict:
             f"--epochs {epochs}: not an evaluation epoch of seed {result['seed']} ({result['eval_epochs']})"
         )
     n = result["eval_epochs"].index(epochs) + 1
-    if "eval_env_steps" in result:
-        steps, wall = result["eval_env_steps"][:n], result["eval_wall_clock_s"][n - 1]
-    else:  # older results: every epoch collects the same env steps, and no wall clock was kept per evaluation
-        per_epoch = result["env_steps"] / result["eval_epochs"][-1]
-        steps, wall = [round(e * per_epoch) for e in result["eval_epochs"][:n]], None
+    steps = result_eval_env_steps(result)[:n]
+    wall = result["eval_wall_clock_s"][n - 1] if "eval_wall_clock_s" in result else None  # older results kept none
     out = {"seed": result["seed"], "env_steps": steps[-1], "wall_clock_s": wall}
     for split in ("test", "ood"):
         curve = result[split]["curve"][:n]

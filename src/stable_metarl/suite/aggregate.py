@@ -44,17 +44,26 @@ def _task_matrix(rows: list[dict], field: str) -> np.ndarray:
     return np.array([r[field][:n_tasks] for r in rows], dtype=np.float64)
 
 
-def result_time_to_threshold(result: dict, key: str) -> dict | None:
-    """A result's time to each threshold on split ``key``; for results written before they
-    kept it, from the curve, with env steps from the eval epochs (every epoch collects alike)
-    and no wall clock; None for a result that keeps neither."""
-    split = result[key]
-    if "time_to_threshold" in split:
-        return split["time_to_threshold"]
+def result_eval_env_steps(result: dict) -> list[int] | None:
+    """The env steps at each of a result's evaluations; for results written before they kept
+    them, from the eval epochs (every epoch collects alike); None for a result with neither."""
+    if "eval_env_steps" in result:
+        return result["eval_env_steps"]
     if "eval_epochs" not in result or "env_steps" not in result:
         return None
     per_epoch = result["env_steps"] / result["eval_epochs"][-1] if result["eval_epochs"] else 0
-    return time_to_threshold(split["curve"], [int(round(e * per_epoch)) for e in result["eval_epochs"]])
+    return [int(round(e * per_epoch)) for e in result["eval_epochs"]]
+
+
+def result_time_to_threshold(result: dict, key: str) -> dict | None:
+    """A result's time to each threshold on split ``key``; for results written before they
+    kept it, from the curve and ``result_eval_env_steps``, with no wall clock; None for a result
+    that keeps neither."""
+    split = result[key]
+    if "time_to_threshold" in split:
+        return split["time_to_threshold"]
+    steps = result_eval_env_steps(result)
+    return None if steps is None else time_to_threshold(split["curve"], steps)
 
 
 def threshold_aggregate(results: list[dict], key: str) -> dict:
