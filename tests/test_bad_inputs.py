@@ -65,6 +65,7 @@ BAD_OVERRIDES = [
     (["train.latent_noise=-0.5"], "train.latent_noise"),
     (["train.oracle_scale=0"], "train.oracle_scale=0"),
     (["train.relabel=sometimes"], "train.relabel='sometimes'"),
+    (["train.eval_actions=greedy"], "train.eval_actions='greedy'"),
     (["train.policy_input=belief"], "train.symmetry_breaking"),
     (["train.algorithm=ppo"], "train.algorithm='ppo'"),
     (["train.parallel_inference=true", "train.algorithm=pearl"], "train.parallel_inference=True"),

@@ -115,6 +115,31 @@ def test_checkpoint_round_trip_acts_identically(tmp_path):
     assert np.isfinite(ra["test"]["return"])
 
 
+@pytest.mark.parametrize("actions", ["mean", "sample"])
+def test_eval_actions_choose_the_policy_mean_or_a_sample(actions):
+    """train.eval_actions: evaluation acts with the policy's mean at every step, or samples."""
+    exp = StableExperiment(tiny_cfg(**{"train.eval_actions": actions}))
+    _, rollouts = exp.evaluate()
+    ro = rollouts["test"]
+    B, H = ro.act.shape[:2]
+    obs, enc = ro.obs.reshape(B * H, -1), ro.enc[:, :H].reshape(B * H, -1)  # enc[:, t]: before step t
+    mean = exp.agent.act(obs, enc, deterministic=True).reshape(ro.act.shape)
+    assert torch.allclose(ro.act, mean, atol=1e-6) == (actions == "mean")
+
+
+def test_eval_command_samples_actions_on_request(tmp_path, capsys):
+    run = tmp_path / "run"
+    train(tiny_cfg(**{"train.epochs": 2}), run, progress=False)
+    capsys.readouterr()
+    outputs = {}
+    for flag in ([], ["--actions", "sample"]):
+        assert main(["eval", str(run), *flag]) == 0
+        out = json.loads(capsys.readouterr().out)
+        outputs[out["eval_actions"]] = out["test"]["return"]
+    assert set(outputs) == {"mean", "sample"}  # the run's own protocol, then the one asked for
+    assert load_experiment(run).cfg.train.eval_actions == "mean"  # the run itself is unchanged
+
+
 @pytest.mark.parametrize("context", ["episode", "window"])
 def test_relabeled_encodings_match_those_seen_while_acting(context):
     """Relabeling must reproduce, step for step, the encoding the collector computed online

@@ -68,9 +68,11 @@ def _eval(args) -> int:
     from stable_metarl.algorithms.runner import load_experiment
 
     exp = load_experiment(args.run_dir)
+    if args.actions:  # evaluation only: the run's training is not touched
+        exp.cfg.train.eval_actions = args.actions
     results, _ = exp.evaluate()
     out = {split: {k: v for k, v in r.items() if k != "scores"} for split, r in results.items()}
-    print(strict_dumps({"epoch": exp.epoch, **out}, indent=2))
+    print(strict_dumps({"epoch": exp.epoch, "eval_actions": exp.cfg.train.eval_actions, **out}, indent=2))
     return 0
 
 
@@ -180,6 +182,11 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(fn=_train)
     p = sub.add_parser("eval", help="evaluate a run's last checkpoint on its test and OOD tasks")
     p.add_argument("run_dir")
+    p.add_argument(
+        "--actions",
+        choices=["mean", "sample"],
+        help="act with the policy's mean or sample from it (default: the run's train.eval_actions)",
+    )
     p.set_defaults(fn=_eval)
     p = sub.add_parser("report", help="figures and a Markdown summary of runs and sweeps (RUN_DIR or SWEEP_DIR)")
     p.add_argument("run_dirs", nargs="+")

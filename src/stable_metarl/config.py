@@ -124,6 +124,10 @@ class TrainConfig:
     grid_range: float = 6.0  #: "grid": the grid spans [-grid_range, grid_range] per axis
     grid_smoothing: float = 1.0  #: "grid": std, in grid spacings, each component is smoothed with
     symmetry_breaking: str = "latent_sample"  #: "latent_sample" | "stochastic_first_action" | "none"
+    #: evaluation acts with the policy's "mean" (the protocol of every result in benchmarks/) or
+    #: "sample"s from it, as in training: on Toy2D the sampled moves where the agent stays are what
+    #: its inference needs to place the goal (benchmarks/probes/stochastic_actions.py)
+    eval_actions: str = "mean"
     buffer_episodes: int = 2000  #: replay capacity in episodes
     eval_interval: int = 2  #: evaluate every this many epochs (a key parameter of the report)
     checkpoint_interval: int = 1  #: write a checkpoint every this many epochs
@@ -166,6 +170,7 @@ class ExperimentConfig:
                 self.train.symmetry_breaking,
                 ("latent_sample", "stochastic_first_action", "none"),
             ),
+            "train.eval_actions": (self.train.eval_actions, ("mean", "sample")),
         }
         for key, (value, allowed) in choices.items():
             if value not in allowed:

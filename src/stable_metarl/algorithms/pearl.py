@@ -244,9 +244,10 @@ class PearlExperiment(ExperimentBase):
         results, rollouts = {}, {}
         for split, tasks in self.eval_tasks.items():
             env = self.env.batched(len(tasks))
-            zero_shot = rollout(self.agent, self.agent.belief(), env, tasks, deterministic=True)
+            mean = self.cfg.train.eval_actions == "mean"
+            zero_shot = rollout(self.agent, self.agent.belief(), env, tasks, deterministic=mean)
             final_z, _ = self.explore(env, tasks)
-            scored = rollout(self.agent, self.agent.belief(z=final_z), env, tasks, deterministic=True)
+            scored = rollout(self.agent, self.agent.belief(z=final_z), env, tasks, deterministic=mean)
             results[split] = rollout_results(self.env, tasks, zero_shot)
             protocol = rollout_results(self.env, tasks, scored)
             results[split]["protocol_return"] = protocol["return"]

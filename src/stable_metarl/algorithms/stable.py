@@ -180,6 +180,7 @@ class StableExperiment(ExperimentBase):
             self.env,
             self.eval_tasks,
             stochastic_first_action=self.cfg.train.symmetry_breaking == "stochastic_first_action",
+            deterministic=self.cfg.train.eval_actions == "mean",
         )
 
     def extra_optimizers(self) -> dict:

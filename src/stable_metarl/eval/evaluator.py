@@ -14,8 +14,11 @@ from stable_metarl.eval.metrics import normalized_score
 ANALYSES = {"goal_inference": goal_inference}
 
 
-def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool) -> tuple[dict, dict[str, Rollout]]:
-    """Deterministic policy mean; returns per-split mean return and normalised score, and the rollouts."""
+def evaluate(
+    agent, env, tasks_by_split: dict, *, stochastic_first_action: bool, deterministic: bool = True
+) -> tuple[dict, dict[str, Rollout]]:
+    """The policy's mean action (``deterministic``) or sampled actions; returns per-split mean
+    return and normalised score, and the rollouts."""
     results, rollouts = {}, {}
     for split, tasks in tasks_by_split.items():
         batched = env.batched(len(tasks))
@@ -24,7 +27,7 @@ def evaluate(agent, env, tasks_by_split: dict, *, stochastic_first_action: bool)
             agent.belief(batched),
             batched,
             tasks,
-            deterministic=True,
+            deterministic=deterministic,
             stochastic_first_action=stochastic_first_action,
         )
         results[split] = rollout_results(env, tasks, ro)

@@ -1,0 +1,111 @@
+"""Does a finished run score more when it acts with its stochastic policy, and in which part of
+the episode? The evaluation protocol acts with the policy's mean. Here the last checkpoint is
+evaluated on its evaluation tasks again, with actions sampled from the policy in a stretch of
+steps [start, stop) and the mean elsewhere. A gain from sampling late in the episode says that the
+agent, once it stops moving, also stops learning where the goal is: the moves around where it
+stays are what the inference needs. A gain from sampling early says the approach lacks
+information.
+
+    python benchmarks/probes/stochastic_actions.py RUN_DIR [--stretches 0:0 0:200 0:40 40:200]
+        [--out FILE]
+
+``0:0`` is the protocol itself (the mean at every step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stable_metarl.algorithms.runner import load_experiment
+from stable_metarl.collection import rollout
+from stable_metarl.eval.evaluator import rollout_results
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
+
+#: where the agent stays: its mean position over the episode's last steps
+STAY_STEPS = 50
+
+
+class SampledInStretch:
+    """The agent, acting with sampled actions at steps [start, stop) of the episode and with the
+    policy mean elsewhere. The rollout calls ``act`` once per step for the whole batch."""
+
+    def __init__(self, agent, start: int, stop: int) -> None:
+        self.agent, self.start, self.stop, self.step = agent, start, stop, 0
+
+    def __getattr__(self, name):
+        return getattr(self.agent, name)
+
+    def act(self, obs: torch.Tensor, enc: torch.Tensor, *, deterministic: bool) -> torch.Tensor:
+        sampled = self.start <= self.step < self.stop
+        self.step += 1
+        return self.agent.act(obs, enc, deterministic=deterministic and not sampled)
+
+
+def parse_stretch(text: str) -> tuple[int, int]:
+    try:
+        start, stop = (int(part) for part in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"stretch {text!r}: expected START:STOP, two integers") from None
+    if not 0 <= start <= stop:
+        raise argparse.ArgumentTypeError(f"stretch {text!r}: expected 0 <= START <= STOP")
+    return start, stop
+
+
+def evaluate_stretch(exp, start: int, stop: int) -> dict:
+    """Per split: the mean normalised score, and how far from the (last) goal the agent stays."""
+    torch.manual_seed(0)  # the same policy noise for every stretch
+    stochastic_first_action = exp.cfg.train.symmetry_breaking == "stochastic_first_action"
+    record = {}
+    for split, tasks in exp.eval_tasks.items():
+        batched = exp.env.batched(len(tasks))
+        agent = SampledInStretch(exp.agent, start, stop)
+        ro = rollout(
+            agent,
+            exp.agent.belief(batched),
+            batched,
+            tasks,
+            deterministic=True,
+            stochastic_first_action=stochastic_first_action,
+        )
+        results = rollout_results(exp.env, tasks, ro)
+        goals = np.array([np.asarray(getattr(t, "tasks", [t])[-1].target, dtype=np.float64) for t in tasks])
+        stay = ro.next_obs[:, -STAY_STEPS:, : goals.shape[1]].cpu().numpy().mean(1)
+        record[split] = {
+            "score": results["score"],
+            "mean_stay_goal_distance": float(np.linalg.norm(stay - goals, axis=1).mean()),
+        }
+    return record
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dir")
+    parser.add_argument("--stretches", type=parse_stretch, nargs="+", default=[(0, 0), (0, 200), (0, 40), (40, 200)])
+    parser.add_argument("--out", type=Path)
+    args = parser.parse_args(argv)
+    exp = load_experiment(args.run_dir)
+    record = {"run_dir": Path(args.run_dir).name, "stay_steps": STAY_STEPS, "stretches": []}
+    for start, stop in args.stretches:
+        row = {"sampled_steps": [start, stop], **evaluate_stretch(exp, start, stop)}
+        record["stretches"].append(row)
+        print(
+            f"actions sampled in steps [{start}, {stop}): "
+            + "; ".join(
+                f"{split} score {r['score']:.3f}, stays {r['mean_stay_goal_distance']:.2f} from the goal"
+                for split, r in row.items()
+                if split != "sampled_steps"
+            ),
+            flush=True,
+        )
+    if args.out:
+        atomic_write_text(args.out, strict_dumps(record, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
