@@ -75,10 +75,10 @@ def main(argv=None) -> int:
     record = {"run_dir": Path(args.run_dir).name, "oracle_run_dir": Path(args.oracle_run_dir).name}
     for split in mine:
         record[split] = r = gap_by_stretch(mine[split], theirs[split], edges)
-        shares = ", ".join(f"steps {k}: {v:.1f}" for k, v in r["gap_by_steps"].items())
+        by_steps = ", ".join(f"steps {k}: {v:.1f}" for k, v in r["gap_by_steps"].items())
         print(
             f"{split}: return {r['run_return']:.1f} against the oracle's {r['oracle_return']:.1f}; "
-            f"gap {r['gap']:.1f}, {shares}"
+            f"gap {r['gap']:.1f}, {by_steps}"
         )
     if args.out:
         atomic_write_text(args.out, strict_dumps(record, indent=1) + "\n")
