@@ -63,6 +63,7 @@ def test_learning_curves_fall_back_to_returns_without_scores(drawn, tmp_path):
         ({"train": {"relabel": "batch"}}, "toy1d / STABLE, relabel per batch"),
         ({"sac": {"equivariant": False}}, "toy1d / STABLE, plain policy"),
         ({"train": {"algorithm": "pearl"}}, "toy1d / PEARL"),
+        ({"train": {"eval_actions": "sample"}}, "toy1d / STABLE, evaluated with sampled actions"),
     ],
 )
 def test_run_labels_tell_the_suite_methods_apart(tmp_path, cfg, label):

@@ -17,7 +17,8 @@ from stable_metarl.viz import plots
 
 
 def run_label(run_dir: Path, summary: dict) -> str:
-    """What distinguishes methods: env, algorithm or group, and a non-default policy input."""
+    """What distinguishes methods: env, algorithm or group, a non-default policy input, and the
+    evaluation protocol where it is not the mean action."""
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     train = cfg.get("train", {})
     if train.get("algorithm", "stable") == "pearl":
@@ -30,6 +31,8 @@ def run_label(run_dir: Path, summary: dict) -> str:
             method += ", plain policy"
         if train.get("relabel", "buffer") != "buffer":
             method += f", relabel per {train['relabel']}"
+    if train.get("eval_actions", "mean") != "mean":  # scores of another evaluation protocol
+        method += ", evaluated with sampled actions"
     return f"{summary['env']} / {method}"
 
 
