@@ -131,12 +131,11 @@ def test_eval_command_samples_actions_on_request(tmp_path, capsys):
     run = tmp_path / "run"
     train(tiny_cfg(**{"train.epochs": 2}), run, progress=False)
     capsys.readouterr()
-    outputs = {}
+    protocols = []
     for flag in ([], ["--actions", "sample"]):
         assert main(["eval", str(run), *flag]) == 0
-        out = json.loads(capsys.readouterr().out)
-        outputs[out["eval_actions"]] = out["test"]["return"]
-    assert set(outputs) == {"mean", "sample"}  # the run's own protocol, then the one asked for
+        protocols.append(json.loads(capsys.readouterr().out)["eval_actions"])
+    assert protocols == ["mean", "sample"]  # the run's own protocol, then the one asked for
     assert load_experiment(run).cfg.train.eval_actions == "mean"  # the run itself is unchanged
 
 

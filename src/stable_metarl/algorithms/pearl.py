@@ -244,7 +244,7 @@ class PearlExperiment(ExperimentBase):
         results, rollouts = {}, {}
         for split, tasks in self.eval_tasks.items():
             env = self.env.batched(len(tasks))
-            mean = self.cfg.train.eval_actions == "mean"
+            mean = self.cfg.train.eval_actions == "mean"  # the scored episodes; exploration keeps the mean
             zero_shot = rollout(self.agent, self.agent.belief(), env, tasks, deterministic=mean)
             final_z, _ = self.explore(env, tasks)
             scored = rollout(self.agent, self.agent.belief(z=final_z), env, tasks, deterministic=mean)
