@@ -22,8 +22,7 @@ import numpy as np
 import torch
 
 from stable_metarl.algorithms.runner import load_experiment
-from stable_metarl.collection import rollout
-from stable_metarl.eval.evaluator import rollout_results
+from stable_metarl.eval.evaluator import evaluate
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 #: where the agent stays: its mean position over the episode's last steps
@@ -31,14 +30,19 @@ STAY_STEPS = 50
 
 
 class SampledInStretch:
-    """The agent, acting with sampled actions at steps [start, stop) of the episode and with the
-    policy mean elsewhere. The rollout calls ``act`` once per step for the whole batch."""
+    """The agent, acting with sampled actions at steps [start, stop) of each episode and with the
+    policy mean elsewhere. The rollout calls ``act`` once per step for the whole batch, after
+    asking for the episode's ``belief``."""
 
     def __init__(self, agent, start: int, stop: int) -> None:
         self.agent, self.start, self.stop, self.step = agent, start, stop, 0
 
     def __getattr__(self, name):
         return getattr(self.agent, name)
+
+    def belief(self, batched_env):
+        self.step = 0  # a new split's episodes start
+        return self.agent.belief(batched_env)
 
     def act(self, obs: torch.Tensor, enc: torch.Tensor, *, deterministic: bool) -> torch.Tensor:
         sampled = self.start <= self.step < self.stop
@@ -59,24 +63,18 @@ def parse_stretch(text: str) -> tuple[int, int]:
 def evaluate_stretch(exp, start: int, stop: int) -> dict:
     """Per split: the mean normalised score, and how far from the (last) goal the agent stays."""
     torch.manual_seed(0)  # the same policy noise for every stretch
-    stochastic_first_action = exp.cfg.train.symmetry_breaking == "stochastic_first_action"
+    results, rollouts = evaluate(
+        SampledInStretch(exp.agent, start, stop),
+        exp.env,
+        exp.eval_tasks,
+        stochastic_first_action=exp.cfg.train.symmetry_breaking == "stochastic_first_action",
+    )
     record = {}
     for split, tasks in exp.eval_tasks.items():
-        batched = exp.env.batched(len(tasks))
-        agent = SampledInStretch(exp.agent, start, stop)
-        ro = rollout(
-            agent,
-            exp.agent.belief(batched),
-            batched,
-            tasks,
-            deterministic=True,
-            stochastic_first_action=stochastic_first_action,
-        )
-        results = rollout_results(exp.env, tasks, ro)
         goals = np.array([np.asarray(getattr(t, "tasks", [t])[-1].target, dtype=np.float64) for t in tasks])
-        stay = ro.next_obs[:, -STAY_STEPS:, : goals.shape[1]].cpu().numpy().mean(1)
+        stay = rollouts[split].next_obs[:, -STAY_STEPS:, : goals.shape[1]].cpu().numpy().mean(1)
         record[split] = {
-            "score": results["score"],
+            "score": results[split]["score"],
             "mean_stay_goal_distance": float(np.linalg.norm(stay - goals, axis=1).mean()),
         }
     return record
