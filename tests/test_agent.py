@@ -120,7 +120,8 @@ def test_decoder_equivariant(case):
 
 
 @pytest.mark.parametrize(
-    "mode", ["sample", "sample+confidence", "sample+slots+confidence", "belief", "grid", "grid+smoothing"]
+    "mode",
+    ["sample", "sample+confidence", "sample+slots+confidence", "sample+tempered", "belief", "grid", "grid+smoothing"],
 )
 @pytest.mark.parametrize("case", CASES)
 def test_task_representation_equivariant(case, mode):
@@ -135,6 +136,7 @@ def test_task_representation_equivariant(case, mode):
         grid_smoothing=smoothing,
         confidence=confidence,
         channel_slots=slots,
+        component_temperature=0.3 if mode.endswith("+tempered") else 1.0,
     )
     if confidence:
         assert tr.dim == sp.num_channels + (sp.num_channels if slots else 1) * sp.latent.dim + sp.latent.dim + 1
@@ -172,6 +174,27 @@ def test_channel_slots_put_the_sample_in_its_channels_slot():
     assert torch.allclose(plain[:, C:], torch.full((2, n), 0.7), atol=1e-4)
     assert torch.allclose(slots[:, C:], torch.tensor([[0.7, 0.0], [0.0, 0.7]]), atol=1e-4)
     assert torch.equal(slots[:, :C], plain[:, :C])  # the one-hot channel is unchanged
+
+
+@pytest.mark.parametrize("temperature", [1.0, 0.5, 0.2])
+def test_component_temperature_draws_from_the_tempered_posterior(temperature):
+    """The sampled component's frequencies are p^(1/T) normalised; equal probabilities still split evenly."""
+    from stable_metarl.inference import Posterior
+
+    sp = spaces_for("toy1d-C2", channels=1)
+    K, n, draws = sp.num_clusters, sp.latent.dim, 40000
+    probs = torch.tensor([0.6, 0.25, 0.1, 0.05][:K] if K == 4 else [0.7, 0.3])
+    probs = probs / probs.sum()
+    tied = torch.full((K,), 1.0 / K)
+    tr = TaskRepresentation(sp, "sample", component_temperature=temperature)
+    torch.manual_seed(0)
+    for p, want in ((probs, probs ** (1 / temperature) / (probs ** (1 / temperature)).sum()), (tied, tied)):
+        # component k's mean is k: the sampled z names the component (no latent noise)
+        means = torch.arange(K, dtype=torch.float32)[None, None, :, None].expand(draws, 1, K, n)
+        post = Posterior(p[None, None].expand(draws, 1, K), means, torch.full((draws, 1, K, n), 1e-12))
+        z = tr(post, noise=tr.sample_noise(draws))[:, 1]
+        freq = torch.bincount(z.round().long(), minlength=K).double() / draws
+        assert torch.allclose(freq, want.double(), atol=0.01), (freq, want)
 
 
 def test_smoothed_grid_tracks_a_sharp_posterior_between_grid_points():

@@ -63,6 +63,7 @@ BAD_OVERRIDES = [
     (["train.eval_interval=0"], "train.eval_interval=0"),
     (["train.grid_smoothing=-1"], "train.grid_smoothing"),
     (["train.latent_noise=-0.5"], "train.latent_noise"),
+    (["train.component_temperature=0"], "train.component_temperature"),
     (["train.oracle_scale=0"], "train.oracle_scale=0"),
     (["train.relabel=sometimes"], "train.relabel='sometimes'"),
     (["train.eval_actions=greedy"], "train.eval_actions='greedy'"),

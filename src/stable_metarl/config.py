@@ -120,6 +120,11 @@ class TrainConfig:
     channel_slots: bool = False  #: experimental: "sample" puts z in its channel's own slot (did not help)
     oracle_scale: float = 0.2  #: "oracle": the task parameter is multiplied by this
     latent_noise: float = 1.0  #: "sample": z = mean + latent_noise * std * eps of the sampled component
+    #: "sample": the component is drawn from p^(1/T) / sum p^(1/T) of the posterior p. 1 is posterior
+    #: sampling; below 1 the draw leans to the likeliest component, while an exact tie (the symmetric
+    #: start) still breaks at random. The draw is fixed per episode, so at 1 a component with a
+    #: fifth of the mass steers a whole non-stationary segment a fifth of the time
+    component_temperature: float = 1.0
     grid_resolution: int = 16  #: "grid": points per latent axis
     grid_range: float = 6.0  #: "grid": the grid spans [-grid_range, grid_range] per axis
     grid_smoothing: float = 1.0  #: "grid": std, in grid spacings, each component is smoothed with
@@ -320,6 +325,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "train.policy_steps": (0, 10**7, False, False),
     "train.oracle_scale": (0, 1e6, True, False),
     "train.latent_noise": (0, 1e3, False, False),
+    "train.component_temperature": (0, 1e3, True, False),
     "train.grid_resolution": (1, 1024, False, False),
     "train.grid_range": (0, 1e6, True, False),
     "train.grid_smoothing": (0, 1e3, False, False),

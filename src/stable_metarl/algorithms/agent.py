@@ -62,6 +62,7 @@ class StableAgent(nn.Module):
             channel_slots=cfg.train.channel_slots,
             oracle_scale=cfg.train.oracle_scale,
             latent_noise=cfg.train.latent_noise,
+            component_temperature=cfg.train.component_temperature,
         )
         sac_spaces, encoding = self.spaces, self.task_rep.rep
         if not sac.equivariant:  # ablation: the same encodings into plain policy and critics

@@ -28,6 +28,7 @@ class TaskRepresentation:
         confidence: bool = False,
         channel_slots: bool = False,
         latent_noise: float = 1.0,
+        component_temperature: float = 1.0,
     ) -> None:
         if mode not in ("sample", "belief", "grid", "oracle"):
             raise ValueError(f"policy_input={mode!r}: expected 'sample', 'belief', 'grid' or 'oracle'")
@@ -36,6 +37,11 @@ class TaskRepresentation:
         # what breaks the mirror symmetry; the Gaussian part only offsets the goal the policy
         # reads, by the same std-sized amount for the whole episode (noise is drawn per episode)
         self.latent_noise = float(latent_noise)
+        # Gumbel-max over log p / T draws the component from p^(1/T), normalised: at T < 1 a
+        # clear favourite wins nearly always, and equal probabilities still split evenly
+        if not component_temperature > 0:
+            raise ValueError(f"component_temperature={component_temperature}: expected a value > 0")
+        self.component_temperature = float(component_temperature)
         # ``sample`` + confidence: also the sampled component's probability (invariant) and log-std
         # (abs of the latent rep). A bare sample looks the same whether it came from the prior at
         # the episode start or from a sharp posterior; near the start state the policy then learns
@@ -123,7 +129,8 @@ class TaskRepresentation:
                 gumbel, eps = noise
             else:
                 gumbel, eps = noise[:, : C * K].to(flat), noise[:, C * K :].to(flat)
-            idx = torch.argmax(torch.log(flat.clamp_min(1e-30)) + gumbel, dim=-1)  # Gumbel-max sample of (c, k)
+            logits = torch.log(flat.clamp_min(1e-30)) / self.component_temperature
+            idx = torch.argmax(logits + gumbel, dim=-1)  # Gumbel-max sample of (c, k)
             mean = post.means.reshape(B, C * K, n)[torch.arange(B), idx]
             var = post.vars.reshape(B, C * K, n)[torch.arange(B), idx]
             c = torch.nn.functional.one_hot(idx // K, C).to(mean.dtype)
