@@ -25,11 +25,31 @@ from stable_metarl.eval.readaptation import segment_readaptation
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
-def reached_after_change(exp, split: str, rollout) -> float:
-    """Share of the segments after a task change in which the agent comes within a unit of the new goal."""
-    episodes = segment_readaptation(rollout, exp.eval_tasks[split], exp.env.base.step_size)
-    after = [r for records in episodes for r in records if r["segment"] > 0]
-    return float(np.mean([r["steps_to_goal"] is not None for r in after]))
+def reached_after_change(exp, split: str, rollout) -> tuple[float, list[dict]]:
+    """Share of the segments after a task change in which the agent comes within a unit of the new
+    goal, and the missed ones: the goals before and after the change, and where the agent stood at
+    the change and at the segment's end."""
+    schedules = exp.eval_tasks[split]
+    episodes = segment_readaptation(rollout, schedules, exp.env.base.step_size)
+    after = [(b, r) for b, records in enumerate(episodes) for r in records if r["segment"] > 0]
+    misses = []
+    for b, r in after:
+        if r["steps_to_goal"] is None:
+            idx, s = np.asarray(rollout.task_index[b]), r["start"]
+            changes = np.nonzero(idx[s + 1 :] != idx[s])[0]
+            end = s + int(changes[0]) if changes.size else idx.size - 1
+            targets = [float(schedules[b].tasks[int(idx[t])].target[0]) for t in (s - 1, s)]
+            misses.append(
+                {
+                    "episode": b,
+                    "segment": r["segment"],
+                    "previous_goal": targets[0],
+                    "goal": targets[1],
+                    "x_at_change": float(rollout.obs[b, s, 0]),
+                    "x_at_end": float(rollout.next_obs[b, end, 0]),
+                }
+            )
+    return float(np.mean([r["steps_to_goal"] is not None for _, r in after])), misses
 
 
 def spread(values) -> dict:
@@ -59,16 +79,17 @@ def main(argv=None) -> int:
         for repeat in range(args.repeats):
             torch.manual_seed(repeat)
             final, rollouts = exp.evaluate()
-            rec = {}
+            rec, missed = {}, {}
             for split, ro in rollouts.items():
                 scores = np.asarray(final[split]["scores"], dtype=np.float64)
                 rec[split] = {"mean": float(scores.mean()), "median": float(np.median(scores))}
                 if nonstationary:
-                    rec[split]["reached_after_change"] = reached_after_change(exp, split, ro)
-            per_repeat.append(rec)
+                    rec[split]["reached_after_change"], missed[split] = reached_after_change(exp, split, ro)
+            per_repeat.append(rec | ({"missed": missed} if nonstationary else {}))
+        splits = list(rollouts)
         summary = {
             split: {key: spread([r[split][key] for r in per_repeat]) for key in per_repeat[0][split]}
-            for split in per_repeat[0]
+            for split in splits
         }
         rows.append({"temperature": temperature, "summary": summary, "repeats": per_repeat})
         line = "  ".join(
