@@ -183,7 +183,8 @@ def test_component_temperature_draws_from_the_tempered_posterior(temperature):
 
     sp = spaces_for("toy1d-C2", channels=1)
     K, n, draws = sp.num_clusters, sp.latent.dim, 40000
-    probs = torch.tensor([0.6, 0.25, 0.1, 0.05][:K] if K == 4 else [0.7, 0.3])
+    assert K >= 2 and n == 1
+    probs = torch.tensor([2.5**-i for i in range(K)])
     probs = probs / probs.sum()
     tied = torch.full((K,), 1.0 / K)
     tr = TaskRepresentation(sp, "sample", component_temperature=temperature)
