@@ -1,0 +1,57 @@
+"""Is a finished run's weak policy lagging its encoder, or has SAC itself gone wrong?
+
+Evaluates the last checkpoint, then runs ``--epochs`` epochs of SAC updates alone (the encoder,
+the decoders and the replay unchanged) and evaluates after each. A policy that only lagged a
+moved encoder recovers; one that keeps falling has a critic or policy that diverged. The run
+directory is not written to.
+
+    python benchmarks/probes/sac_only_epochs.py RUN_DIR [--epochs 3] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from stable_metarl.algorithms.runner import load_experiment
+from stable_metarl.utils.io import atomic_write_text, strict_dumps
+
+
+def scores(exp) -> dict[str, float]:
+    torch.manual_seed(0)  # the same evaluation noise at every call
+    final, _ = exp.evaluate()
+    return {split: float(np.mean(res["scores"])) for split, res in final.items()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--epochs", type=int, default=3)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args(argv)
+    if args.epochs < 1:
+        ap.error(f"--epochs {args.epochs}: expected at least 1")
+    torch.set_num_threads(1)
+    exp = load_experiment(args.run_dir)
+    if not hasattr(exp, "train_policy"):
+        ap.error(f"{args.run_dir}: train.algorithm {exp.cfg.train.algorithm!r} has no SAC-only epoch")
+    rows = [{"sac_only_epochs": 0, "scores": scores(exp)}]
+    for k in range(args.epochs):
+        stats = exp.train_policy()  # the last update's SAC statistics
+        rows.append({"sac_only_epochs": k + 1, "scores": scores(exp), "sac": {n: float(v) for n, v in stats.items()}})
+    for row in rows:
+        line = "  ".join(f"{split} {v:.3f}" for split, v in row["scores"].items())
+        print(f"after {row['sac_only_epochs']} SAC-only epochs: {line}")
+    if args.out:
+        record = {"run_dir": str(args.run_dir), "epoch": exp.epoch, "rows": rows}
+        atomic_write_text(args.out, strict_dumps(record, indent=2))
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
