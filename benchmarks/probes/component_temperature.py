@@ -86,7 +86,7 @@ def main(argv=None) -> int:
                 if nonstationary:
                     rec[split]["reached_after_change"], missed[split] = reached_after_change(exp, split, ro)
             per_repeat.append(rec | ({"missed": missed} if nonstationary else {}))
-        splits = list(rollouts)
+        splits = list(exp.eval_tasks)
         summary = {
             split: {key: spread([r[split][key] for r in per_repeat]) for key in per_repeat[0][split]}
             for split in splits
