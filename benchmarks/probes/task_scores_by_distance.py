@@ -30,6 +30,8 @@ from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 def goal_distance(task) -> float:
     """Distance of a goal task's target from the start (the origin)."""
+    if getattr(task, "family_name", None) != "goal":
+        raise ValueError(f"task {task!r}: expected a goal task (family_name 'goal'); this probe reads goal distances")
     return float(np.linalg.norm(np.asarray(task.target, dtype=np.float64)))
 
 
