@@ -3,9 +3,9 @@
 # (`segment`: the belief must predict where this task's rewards will be), and two equivariant
 # ReLU layers read each transition before the GRU (docs/findings.md has the pilots).
 # The library's defaults (the Toy1D recipe) with two keys of this env's own: the component the
-# policy reads is drawn at temperature 0.2, so that a component holding a fifth of the mass
-# does not steer a fifth of the segments, and the encoder lr falls to a tenth by the last
-# epoch, so that the late ELBO swings no longer move the policy's input at the end.
+# policy reads is drawn at temperature 0.2, so that a component holding a fifth of the
+# posterior no longer steers the rest of the episode a fifth of the time, and the encoder lr
+# falls to a tenth by the last epoch, so that late ELBO swings no longer move the policy's input.
 env:
   name: toy1d-nonstationary
 encoder:
