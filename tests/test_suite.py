@@ -82,6 +82,7 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
         assert row["seeds"] == [0, 1]
     md = results_markdown(suite)
     assert "## toy1d" in md and "PEARL — own protocol" in md and "STABLE (equivariant)" in md
+    assert suite["envs"]["toy1d"]["eval_actions"] == ["mean"]  # read from the results' configs
     # its caveat, once for both of its rows
     assert md.count(f"PEARL: its KL weight (pearl.kl_weight={PearlConfig().kl_weight} on the toy envs") == 1
     assert suite["coverage"]["envs"]["toy1d"]["methods"]["stable"]["done"] == 2 and "## Coverage of the plan" in md
@@ -292,6 +293,12 @@ def test_envs_without_an_oracle_aggregate_their_returns():
     assert declared_group_order("toy1d") == 2 and declared_group_order("toy2d-c4") == 4
     assert "test return IQM" in md and f"{agg['iqm']:.1f} [{agg['ci_low']:.1f}, {agg['ci_high']:.1f}]" in md
     assert "cheetah-vel: undiscounted episode returns" in md
+    assert "evaluated with actions sampled" not in md and "mix evaluation protocols" not in md
+    # an env whose preset samples its evaluation actions says so, and a mix of protocols is named
+    env["eval_actions"] = ["sample"]
+    assert "cheetah-vel is evaluated with actions sampled from each policy" in results_markdown(suite)
+    env["eval_actions"] = ["mean", "sample"]
+    assert "cheetah-vel's results mix evaluation protocols (mean, sample actions)" in results_markdown(suite)
 
 
 def test_ood_comparison_needs_non_overlapping_intervals():

@@ -185,6 +185,10 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
             "methods": rows,
             "comparison": ood_comparison(rows),
             "declared_group_order": declared_group_order(load_preset(ENVS[env]).env.name),
+            # how the env's policies act when evaluated (a preset may sample); older configs kept no key
+            "eval_actions": sorted(
+                {r["config"]["train"].get("eval_actions", "mean") for rs in methods.values() for r in rs}
+            ),
         }
     atomic_write_text(results_dir.parent / "suite.json", strict_dumps(out, indent=2))
     return out

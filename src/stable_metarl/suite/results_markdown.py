@@ -100,6 +100,15 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
                 "gives the same numbers. The plain-policy ablation is the same method too, but its policy "
                 "is built from torch layers, initialised from other random draws.",
             ]
+        protocols = block.get("eval_actions", ["mean"])
+        if protocols == ["sample"]:
+            lines += [
+                "",
+                f"{env} is evaluated with actions sampled from each policy (`train.eval_actions=sample`, its "
+                "preset's protocol), every method alike; the other envs evaluate the policy's mean action.",
+            ]
+        elif len(protocols) > 1:
+            lines += ["", f"{env}'s results mix evaluation protocols ({', '.join(protocols)} actions)."]
         comp = block["comparison"]
         lines.append("")
         if not comp["decided"]:
