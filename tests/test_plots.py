@@ -74,3 +74,19 @@ def test_run_labels_tell_the_suite_methods_apart(tmp_path, cfg, label):
 
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     assert run_label(tmp_path, {"env": "toy1d", "group": "declared"}) == label
+
+
+def test_the_episode_captions_say_how_the_drawn_runs_act(tmp_path):
+    """The drawn episodes are each run's own evaluation, so a sampling preset's are not 'deterministic'."""
+    import yaml
+
+    from stable_metarl.viz.report import _acting
+
+    runs = {}
+    for name, train in (("mean", {}), ("sample", {"eval_actions": "sample"})):
+        runs[name] = tmp_path / name
+        runs[name].mkdir()
+        (runs[name] / "config.yaml").write_text(yaml.safe_dump({"train": train}))
+    assert _acting([runs["mean"]]) == "deterministic policy"
+    assert _acting([runs["sample"]]) == "actions sampled from the policy"
+    assert _acting([runs["mean"], runs["sample"]]).startswith("each run's own evaluation actions")

@@ -36,6 +36,17 @@ def run_label(run_dir: Path, summary: dict) -> str:
     return f"{summary['env']} / {method}"
 
 
+def _acting(run_dirs: list[Path]) -> str:
+    """How the drawn episodes act: they are the run's own evaluation (``train.eval_actions``)."""
+    ways = {yaml.safe_load((Path(rd) / "config.yaml").read_text()).get("train", {}).get("eval_actions", "mean")
+            for rd in run_dirs}  # fmt: skip
+    if ways == {"mean"}:
+        return "deterministic policy"
+    if ways == {"sample"}:
+        return "actions sampled from the policy"
+    return "each run's own evaluation actions (mean or sampled)"
+
+
 def _velocity_dt(env) -> float:
     """Time per step in the env's own velocity (toy: step size; MuJoCo: dt), for the velocity plot."""
     env = getattr(env, "base", env)  # a non-stationary wrapper
@@ -88,7 +99,8 @@ def _run_section(run_dirs: list[Path], out: Path) -> tuple[list[str], list[Path]
         lines.append(f"| {rd.name} | {s['env']} | {method} | {s['seed']} | {scores} | {s['wall_clock_s']:.0f} |")
     lines += _threshold_lines(rows)
     drawn = ", ".join(str(rd) for rd in drawn_dirs)
-    lines += ["", f"Trajectories and encodings of {drawn} (in that order), deterministic policy, zero-shot.", ""]
+    acting = _acting(drawn_dirs)
+    lines += ["", f"Trajectories and encodings of {drawn} (in that order), {acting}, zero-shot.", ""]
     return lines, figs
 
 
@@ -176,7 +188,7 @@ def write_results_report(
         first = on_disk[0]
         figs += _episode_figures(first["run_dir"], out)
         who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']} ({first['run_dir']})"
-        lines += ["", f"Trajectories and encodings: {who}, deterministic policy, zero-shot.", ""]
+        lines += ["", f"Trajectories and encodings: {who}, {_acting([first['run_dir']])}, zero-shot.", ""]
     elif earlier is not None:
         line, kept, _ = earlier
         figs += kept
