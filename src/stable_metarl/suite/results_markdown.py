@@ -105,7 +105,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
             lines += [
                 "",
                 f"{env} is evaluated with actions sampled from each policy (`train.eval_actions=sample`, its "
-                "preset's protocol), every method alike; the other envs evaluate the policy's mean action.",
+                "preset's protocol), every method alike; an env without this line evaluates the policy's mean action.",
             ]
         elif len(protocols) > 1:
             lines += ["", f"{env}'s results mix evaluation protocols ({', '.join(protocols)} actions)."]
