@@ -12,6 +12,7 @@ from pathlib import Path
 import yaml
 
 from stable_metarl.algorithms.runner import load_experiment
+from stable_metarl.config import load_run_config
 from stable_metarl.utils.io import atomic_write_text, read_metrics
 from stable_metarl.viz import plots
 
@@ -38,8 +39,7 @@ def run_label(run_dir: Path, summary: dict) -> str:
 
 def _acting(run_dirs: list[Path]) -> str:
     """How the drawn episodes act: they are the run's own evaluation (``train.eval_actions``)."""
-    ways = {yaml.safe_load((Path(rd) / "config.yaml").read_text()).get("train", {}).get("eval_actions", "mean")
-            for rd in run_dirs}  # fmt: skip
+    ways = {load_run_config(rd).train.eval_actions for rd in run_dirs}
     if ways == {"mean"}:
         return "deterministic policy"
     if ways == {"sample"}:
