@@ -75,7 +75,9 @@ def main(argv=None) -> int:
             shard=(k, n),
         )
     own = is_suite_results(args.results)
-    suite = aggregate(args.results, plan=own, drop_stale=own)
+    # the suite's own table also marks what only an older preset's archived results cover
+    archive = HERE / "archive" / "suite_superseded" if own else None
+    suite = aggregate(args.results, plan=own, drop_stale=own, archive_dir=archive)
     atomic_write_text(args.markdown, results_markdown(suite))
     print(f"wrote {args.results.parent / 'suite.json'} and {args.markdown}")
     if args.figures is not None:

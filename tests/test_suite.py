@@ -301,6 +301,45 @@ def test_envs_without_an_oracle_aggregate_their_returns():
     assert "cheetah-vel's results mix evaluation protocols (mean, sample actions)" in results_markdown(suite)
 
 
+def test_planned_methods_covered_only_by_an_older_preset_are_tabled_apart_and_marked(tmp_path):
+    """An ablation whose results were archived when its env's preset changed is shown under the
+    env, marked with its folder; a method with a current result, or one outside the plan, is not."""
+    rng = np.random.default_rng(1)
+
+    def result(env, method, seed, level):
+        scores = np.clip(level + rng.normal(0, 0.02, size=6), -1, 1).tolist()
+        curve = [0.2, 0.6, level]
+        split = {"curve": curve, "final": level, "task_scores": scores}
+        return {"env": env, "method": method, "seed": seed, "env_steps": 24000, "eval_env_steps": [8000, 16000, 24000],
+                "wall_clock_s": 60.0, "test": dict(split), "ood": dict(split)}  # fmt: skip
+
+    results = tmp_path / "benchmarks" / "results" / "suite"
+    archive = tmp_path / "benchmarks" / "archive" / "superseded"
+    for seed in (0, 1):
+        for where, env, method, level in [
+            (results / "toy1d", "toy1d", "stable", 0.95),
+            (archive / "toy1d_before" / "toy1d", "toy1d", "stable", 0.5),  # superseded: a current one exists
+            (archive / "toy1d_before" / "toy1d", "toy1d", "abl_grid", 0.7),
+            (archive / "toy1d_before" / "toy1d", "toy1d", "pearl_reference_kl", 0.4),  # outside the plan
+            (archive / "toy2d_before", "toy2d", "abl_grid", 0.7),  # an env with no current result
+        ]:
+            path = where / method / f"seed{seed}.json"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(result(env, method, seed, level)))
+    suite = aggregate(results, archive_dir=archive)
+    assert suite["archive_dir"] == "benchmarks/archive/superseded"  # no machine's folders
+    older = suite["envs"]["toy1d"]["older_preset"]
+    assert [(r["method"], r["folder"], r["seeds"]) for r in older] == [("abl_grid", "toy1d_before", [0, 1])]
+    assert older[0]["test"]["iqm"] == pytest.approx(0.7, abs=0.05)
+    assert "toy2d" not in suite["envs"]
+    md = results_markdown(suite)
+    assert "Made with an older preset of toy1d" in md and "`benchmarks/archive/superseded/<folder>/`" in md
+    assert "| ablation: grid policy input | toy1d_before | 2 |" in md
+    assert md.count("| ablation: grid policy input |") == 1  # not among the current rows
+    # without an archive, or with nothing archived to show, no such table
+    assert "older preset" not in results_markdown(aggregate(results))
+
+
 def test_ood_comparison_needs_non_overlapping_intervals():
     row = lambda eq, lo, hi: {"equivariant": eq, "ood": {"ci_low": lo, "ci_high": hi, "iqm": (lo + hi) / 2}}  # noqa: E731
     rows = {"stable": row(True, 0.6, 0.9), "tigr": row(False, -1.0, 0.5), "pearl": row(False, 0.2, 0.65)}

@@ -129,11 +129,45 @@ def family_aggregate(results: list[dict], key: str) -> dict:
     return out
 
 
-def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) -> dict:
+def older_preset_rows(archive_dir: Path, current: dict[str, set[str]]) -> dict[str, list[dict]]:
+    """Per env, the planned methods it has no current result for but an archive folder has
+    (results moved away when their preset changed): one row per archive folder and method, so
+    that a table can show them marked as made with an older preset, not as missing."""
+    found: dict[tuple[str, str, str], list[dict]] = {}
+    for path in sorted(Path(archive_dir).rglob("seed*.json")):
+        r = json.loads(path.read_text())
+        env, method = r.get("env"), r.get("method")
+        if env not in current or method not in PLANNED_METHODS or method in current[env]:
+            continue
+        folder = path.relative_to(archive_dir).parts[0]
+        found.setdefault((env, folder, method), []).append(r)
+    out: dict[str, list[dict]] = {}
+    for (env, folder, method), results in sorted(
+        found.items(), key=lambda kv: (kv[0][0], kv[0][1], *_stable_first(kv[0][2]), kv[0][2])
+    ):
+        out.setdefault(env, []).append(
+            {
+                "method": method,
+                "label": METHODS[method].label,
+                "folder": folder,
+                "seeds": sorted(r["seed"] for r in results),
+                "test": split_aggregate(results, "test"),
+                "ood": split_aggregate(results, "ood"),
+                "env_steps": int(np.median([r["env_steps"] for r in results])),
+            }
+        )
+    return out
+
+
+def aggregate(
+    results_dir: Path, *, plan: bool = True, drop_stale: bool = True, archive_dir: Path | None = None
+) -> dict:
     """suite.json: per env and method (PEARL's own protocol as its own row), and with ``plan``
     the coverage of the suite's plan (off for pilots, a few runs that are no plan's part).
     ``drop_stale`` leaves out (and lists) results whose config is not their job's today; off
-    for pilots' folders, which keep runs of older configs on purpose."""
+    for pilots' folders, which keep runs of older configs on purpose. With ``archive_dir``, each
+    env also lists the planned methods that only have results made with an older preset there
+    (``older_preset_rows``)."""
     results_dir = Path(results_dir)
     per: dict[str, dict[str, list[dict]]] = {}
     stale = []
@@ -185,13 +219,33 @@ def aggregate(results_dir: Path, *, plan: bool = True, drop_stale: bool = True) 
             "methods": rows,
             "comparison": ood_comparison(rows),
             "declared_group_order": declared_group_order(load_preset(ENVS[env]).env.name),
-            # how the env's policies act when evaluated (a preset may sample); older configs kept no key
+            # how the env's policies act when evaluated (a preset may sample); older configs kept no
+            # key, and the oldest results no config
             "eval_actions": sorted(
-                {r["config"]["train"].get("eval_actions", "mean") for rs in methods.values() for r in rs}
+                {
+                    r.get("config", {}).get("train", {}).get("eval_actions", "mean")
+                    for rs in methods.values()
+                    for r in rs
+                }
             ),
         }
+    if archive_dir is not None:
+        older = older_preset_rows(archive_dir, {env: set(methods) for env, methods in per.items()})
+        out["archive_dir"] = _shown_path(Path(archive_dir), results_dir)
+        for env, rows in older.items():
+            out["envs"][env]["older_preset"] = rows
     atomic_write_text(results_dir.parent / "suite.json", strict_dumps(out, indent=2))
     return out
+
+
+def _shown_path(path: Path, results_dir: Path) -> str:
+    """``path`` relative to the checkout that holds ``results_dir`` (its benchmarks/results/suite),
+    so that suite.json names no machine's folders; as given when it lies elsewhere."""
+    root = results_dir.resolve().parents[2]
+    try:
+        return str(path.resolve().relative_to(root))
+    except ValueError:
+        return str(path)
 
 
 def is_suite_results(results_dir: Path) -> bool:

@@ -109,6 +109,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
             ]
         elif len(protocols) > 1:
             lines += ["", f"{env}'s results mix evaluation protocols ({', '.join(protocols)} actions)."]
+        lines += _older_preset_table(env, block.get("older_preset", []), suite.get("archive_dir", "the archive"))
         comp = block["comparison"]
         lines.append("")
         if not comp["decided"]:
@@ -182,6 +183,33 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
     if "coverage" in suite:
         lines += _coverage_table(suite["coverage"])
     return "\n".join(lines) + "\n"
+
+
+def _older_preset_table(env: str, rows: list[dict], archive: str) -> list[str]:
+    """The planned methods whose only results on this env were made with an older preset: shown
+    apart and marked, with where they are kept, rather than only counted as missing."""
+    if not rows:
+        return []
+
+    def first(agg: dict) -> str:
+        hit = agg.get("time_to_threshold", {}).get("0.9")
+        return _time_cell(hit["env_steps"], "steps") if hit else "—"
+
+    lines = [
+        "",
+        f"Made with an older preset of {env}, before it changed, and kept in `{archive}/<folder>/`: the "
+        "planned methods that have no result with the current preset. Not comparable with the rows above.",
+        "",
+        "| method (older preset) | folder | seeds | test IQM [95 % CI] | OOD IQM [95 % CI] | test ≥ 0.9 | OOD ≥ 0.9 "
+        "| env steps |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['label']} | {row['folder']} | {len(row['seeds'])} | {_fmt(row['test'])} | {_fmt(row['ood'])} | "
+            f"{first(row['test'])} | {first(row['ood'])} | {row['env_steps']} |"
+        )
+    return lines
 
 
 def _time_cell(hit: dict, unit: str) -> str:
