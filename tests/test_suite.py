@@ -113,7 +113,7 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     encoding = (tmp_path / "figures" / "encoding.png").read_bytes()
     for _ in range(2):  # the note is not repeated on a second redraw
         report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
-        assert report.count("kept from an earlier report") == 1 and "PEARL, seed 0 (" not in report
+        assert report.count("kept from an earlier report") == 1 and "PEARL, seed 0," not in report
         assert "Trajectories and encodings: STABLE (equivariant), seed 0" in report
     assert (tmp_path / "figures" / "encoding.png").read_bytes() == encoding
     # an ablation's run on disk ranks below STABLE's kept figures, above PEARL's drawn ones
@@ -122,7 +122,8 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     assert "Trajectories and encodings: STABLE (equivariant), seed 0" in report and "kept from" in report
     assert (tmp_path / "figures" / "encoding.png").read_bytes() == encoding
     report = (write_env_report(results, "toy1d", tmp_path / "figures2") / "report.md").read_text()
-    assert f"Trajectories and encodings: {METHODS['abl_belief'].label}, seed 0 (" in report
+    assert f"Trajectories and encodings: {METHODS['abl_belief'].label}, seed 0, " in report
+    assert str(runs) not in report  # a run directory is a path on the machine that ran it
 
 
 def test_the_suites_own_results_are_told_from_a_pilots_by_their_folder(tmp_path):

@@ -187,7 +187,8 @@ def write_results_report(
     if on_disk and (earlier is None or rank(on_disk[0]["method"]) <= rank(earlier[2])):
         first = on_disk[0]
         figs += _episode_figures(first["run_dir"], out)
-        who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']} ({first['run_dir']})"
+        # env, method and seed name the run; its directory is a path on the machine that ran it
+        who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']}"
         lines += ["", f"Trajectories and encodings: {who}, {_acting([first['run_dir']])}, zero-shot.", ""]
     elif earlier is not None:
         line, kept, _ = earlier
