@@ -124,6 +124,12 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     report = (write_env_report(results, "toy1d", tmp_path / "figures2") / "report.md").read_text()
     assert f"Trajectories and encodings: {METHODS['abl_belief'].label}, seed 0, " in report
     assert str(runs) not in report  # a run directory is a path on the machine that ran it
+    # figures kept from a run whose result has left the results are not shown as theirs
+    (results / "toy1d" / "stable" / "seed0.json").rename(tmp_path / "moved_away.json")
+    report = (write_env_report(results, "toy1d", tmp_path / "figures") / "report.md").read_text()
+    assert "STABLE (equivariant), seed 0" not in report and "kept from" not in report
+    assert f"Trajectories and encodings: {METHODS['abl_belief'].label}, seed 0, " in report
+    assert (tmp_path / "figures" / "encoding.png").read_bytes() != encoding
 
 
 def test_the_suites_own_results_are_told_from_a_pilots_by_their_folder(tmp_path):

@@ -7,6 +7,7 @@ objective against each parameter, importances and the best trial).
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import yaml
@@ -155,7 +156,9 @@ def write_results_report(
     last; None: every method alike). The first result of the best-ranked method whose run directory
     is on disk is drawn, unless an earlier report in ``out_dir`` drew a better-ranked method's run
     (its directory gone, as on a fresh checkout): then its figures are kept, with the line that
-    names their run, so that a redraw never replaces STABLE's figures with an ablation's.
+    names their run, so that a redraw never replaces STABLE's figures with an ablation's. Figures
+    of a run that is no longer among ``results`` (its preset changed, its result moved away) are
+    deleted, not kept.
     """
     out = Path(out_dir)
     groups: dict[str, list[list[dict]]] = {}
@@ -184,6 +187,10 @@ def write_results_report(
     on_disk = [r for r in results if (Path(r["run_dir"]) / "summary.json").exists()]
     on_disk.sort(key=lambda r: rank(r["method"]))  # stable sort: results' own order within a rank
     earlier = _earlier_episode_figures(out, labels)
+    if earlier is not None and earlier[2:] not in {(r["method"], r["seed"]) for r in results}:
+        for f in earlier[1]:  # drawn from a run these results no longer hold: not theirs to show
+            f.unlink()
+        earlier = None
     if on_disk and (earlier is None or rank(on_disk[0]["method"]) <= rank(earlier[2])):
         first = on_disk[0]
         figs += _episode_figures(first["run_dir"], out)
@@ -191,7 +198,7 @@ def write_results_report(
         who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']}"
         lines += ["", f"Trajectories and encodings: {who}, {_acting([first['run_dir']])}, zero-shot.", ""]
     elif earlier is not None:
-        line, kept, _ = earlier
+        line, kept = earlier[:2]
         figs += kept
         lines += ["", line.removesuffix(_KEPT) + _KEPT, ""]
     else:
@@ -205,9 +212,11 @@ _KEPT = " (kept from an earlier report: its run directory is gone)"
 _NO_RUN = "Trajectories and encodings: no result's run directory is on disk any more."
 
 
-def _earlier_episode_figures(out: Path, labels: dict[str, str]) -> tuple[str, list[Path], str | None] | None:
-    """The line naming the run, the figures and the run's method (None if no label matches) of an
-    earlier report in ``out``, if it drew them."""
+def _earlier_episode_figures(
+    out: Path, labels: dict[str, str]
+) -> tuple[str, list[Path], str | None, int | None] | None:
+    """The line naming the run, the figures, and the run's method and seed (None if no label
+    matches) of an earlier report in ``out``, if it drew them."""
     figs = [out / "positions_vs_goals.png", out / "encoding.png"]
     report = out / "report.md"
     if not report.exists() or not all(f.exists() for f in figs):
@@ -217,7 +226,10 @@ def _earlier_episode_figures(out: Path, labels: dict[str, str]) -> tuple[str, li
         if line.startswith(prefix) and line != _NO_RUN:
             named = line[len(prefix) :]
             method = next((m for m, label in labels.items() if named.startswith(f"{label}, seed ")), None)
-            return line, figs, method
+            if method is None:
+                return line, figs, None, None
+            seed = re.match(r"\d+", named[len(f"{labels[method]}, seed ") :])
+            return line, figs, method, int(seed.group()) if seed else None
     return None
 
 
