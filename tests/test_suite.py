@@ -343,7 +343,7 @@ def test_planned_methods_covered_only_by_an_older_preset_are_tabled_apart_and_ma
     assert "Made with an older preset of toy1d" in md and "`benchmarks/archive/superseded/<folder>/`" in md
     assert "| ablation: grid policy input | toy1d_before | 2 |" in md
     assert md.count("| ablation: grid policy input |") == 1  # not among the current rows
-    # without an archive, or with nothing archived to show, no such table
+    # without an archive, no such table
     assert "older preset" not in results_markdown(aggregate(results))
 
 

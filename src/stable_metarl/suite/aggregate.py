@@ -241,9 +241,11 @@ def aggregate(
 def _shown_path(path: Path, results_dir: Path) -> str:
     """``path`` relative to the checkout that holds ``results_dir`` (its benchmarks/results/suite),
     so that suite.json names no machine's folders; as given when it lies elsewhere."""
-    root = results_dir.resolve().parents[2]
+    parents = results_dir.resolve().parents
+    if len(parents) < 3:
+        return str(path)
     try:
-        return str(path.resolve().relative_to(root))
+        return str(path.resolve().relative_to(parents[2]))
     except ValueError:
         return str(path)
 

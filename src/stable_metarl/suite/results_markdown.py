@@ -109,7 +109,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
             ]
         elif len(protocols) > 1:
             lines += ["", f"{env}'s results mix evaluation protocols ({', '.join(protocols)} actions)."]
-        lines += _older_preset_table(env, block.get("older_preset", []), suite.get("archive_dir", "the archive"))
+        lines += _older_preset_table(env, block.get("older_preset", []), suite.get("archive_dir"))
         comp = block["comparison"]
         lines.append("")
         if not comp["decided"]:
@@ -185,7 +185,7 @@ def results_markdown(suite: dict, command: str = "python benchmarks/suite.py") -
     return "\n".join(lines) + "\n"
 
 
-def _older_preset_table(env: str, rows: list[dict], archive: str) -> list[str]:
+def _older_preset_table(env: str, rows: list[dict], archive: str | None) -> list[str]:
     """The planned methods whose only results on this env were made with an older preset: shown
     apart and marked, with where they are kept, rather than only counted as missing."""
     if not rows:
