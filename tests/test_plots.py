@@ -6,9 +6,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from stable_metarl.envs.task import Task
 from stable_metarl.viz import plots
+from stable_metarl.viz.report import _acting, run_label
 
 
 @pytest.fixture
@@ -68,20 +70,12 @@ def test_learning_curves_fall_back_to_returns_without_scores(drawn, tmp_path):
 )
 def test_run_labels_tell_the_suite_methods_apart(tmp_path, cfg, label):
     """The report's learning curves group runs by label: two methods must never share one."""
-    import yaml
-
-    from stable_metarl.viz.report import run_label
-
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     assert run_label(tmp_path, {"env": "toy1d", "group": "declared"}) == label
 
 
 def test_the_episode_captions_say_how_the_drawn_runs_act(tmp_path):
     """The drawn episodes are each run's own evaluation, so a sampling preset's are not 'deterministic'."""
-    import yaml
-
-    from stable_metarl.viz.report import _acting
-
     runs = {}
     for name, train in (("mean", {}), ("sample", {"eval_actions": "sample"})):
         runs[name] = tmp_path / name

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 import yaml
 
@@ -187,20 +188,19 @@ def write_results_report(
     on_disk = [r for r in results if (Path(r["run_dir"]) / "summary.json").exists()]
     on_disk.sort(key=lambda r: rank(r["method"]))  # stable sort: results' own order within a rank
     earlier = _earlier_episode_figures(out, labels)
-    if earlier is not None and earlier[2:] not in {(r["method"], r["seed"]) for r in results}:
-        for f in earlier[1]:  # drawn from a run these results no longer hold: not theirs to show
+    if earlier is not None and (earlier.method, earlier.seed) not in {(r["method"], r["seed"]) for r in results}:
+        for f in earlier.figs:  # drawn from a run these results no longer hold: not theirs to show
             f.unlink()
         earlier = None
-    if on_disk and (earlier is None or rank(on_disk[0]["method"]) <= rank(earlier[2])):
+    if on_disk and (earlier is None or rank(on_disk[0]["method"]) <= rank(earlier.method)):
         first = on_disk[0]
         figs += _episode_figures(first["run_dir"], out)
         # env, method and seed name the run; its directory is a path on the machine that ran it
         who = f"{labels.get(first['method'], first['method'])}, seed {first['seed']}"
         lines += ["", f"Trajectories and encodings: {who}, {_acting([first['run_dir']])}, zero-shot.", ""]
     elif earlier is not None:
-        line, kept = earlier[:2]
-        figs += kept
-        lines += ["", line.removesuffix(_KEPT) + _KEPT, ""]
+        figs += earlier.figs
+        lines += ["", earlier.line.removesuffix(_KEPT) + _KEPT, ""]
     else:
         lines += ["", _NO_RUN, ""]
     lines += [f"![{f.stem}]({f.name})" for f in figs]
@@ -212,11 +212,15 @@ _KEPT = " (kept from an earlier report: its run directory is gone)"
 _NO_RUN = "Trajectories and encodings: no result's run directory is on disk any more."
 
 
-def _earlier_episode_figures(
-    out: Path, labels: dict[str, str]
-) -> tuple[str, list[Path], str | None, int | None] | None:
-    """The line naming the run, the figures, and the run's method and seed (None if no label
-    matches) of an earlier report in ``out``, if it drew them."""
+class _EarlierFigures(NamedTuple):
+    line: str  # the caption naming their run
+    figs: list[Path]
+    method: str | None  # None where no label matches the caption
+    seed: int | None
+
+
+def _earlier_episode_figures(out: Path, labels: dict[str, str]) -> _EarlierFigures | None:
+    """The trajectory figures an earlier report in ``out`` drew, if it drew them."""
     figs = [out / "positions_vs_goals.png", out / "encoding.png"]
     report = out / "report.md"
     if not report.exists() or not all(f.exists() for f in figs):
@@ -225,11 +229,10 @@ def _earlier_episode_figures(
     for line in report.read_text().splitlines():
         if line.startswith(prefix) and line != _NO_RUN:
             named = line[len(prefix) :]
-            method = next((m for m, label in labels.items() if named.startswith(f"{label}, seed ")), None)
-            if method is None:
-                return line, figs, None, None
-            seed = re.match(r"\d+", named[len(f"{labels[method]}, seed ") :])
-            return line, figs, method, int(seed.group()) if seed else None
+            for method, label in labels.items():
+                if m := re.match(rf"{re.escape(label)}, seed (\d+)", named):
+                    return _EarlierFigures(line, figs, method, int(m.group(1)))
+            return _EarlierFigures(line, figs, None, None)
     return None
 
 
