@@ -18,6 +18,7 @@ import logging
 import statistics
 import sys
 import time
+import timeit
 from pathlib import Path
 
 import torch
@@ -39,10 +40,7 @@ def compile_networks(sac) -> None:
 
 
 def ms_per_update(update, batch: SACBatch, n: int) -> float:
-    t0 = time.perf_counter()
-    for _ in range(n):
-        update(batch)
-    return (time.perf_counter() - t0) / n * 1e3
+    return timeit.timeit(lambda: update(batch), number=n) / n * 1e3
 
 
 def main(argv=None) -> int:
