@@ -26,7 +26,7 @@ import torch
 from stable_metarl.algorithms.stable import StableExperiment
 from stable_metarl.config import apply_overrides, load_preset
 from stable_metarl.sac import SACBatch
-from stable_metarl.utils.io import atomic_write_text, strict_dumps
+from stable_metarl.utils.io import atomic_write_json
 
 
 def experiment(seed: int) -> StableExperiment:
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
             f"an update (x{r['median']:.2f} [{r['min']:.2f}, {r['max']:.2f}] of eager)"
         )
     if args.out:
-        atomic_write_text(args.out, strict_dumps(out, indent=2) + "\n")
+        atomic_write_json(args.out, out)
     return 0
 
 

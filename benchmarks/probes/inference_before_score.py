@@ -14,7 +14,7 @@ import statistics
 import sys
 from pathlib import Path
 
-from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
+from stable_metarl.utils.io import atomic_write_json, read_metrics
 
 
 def first_at(evaluations: list[dict], key: str, threshold: float) -> dict | None:
@@ -64,7 +64,7 @@ def main(argv=None) -> int:
             f"OOD at {r['ood_score_env_steps']}"
         )
     if args.out:
-        atomic_write_text(args.out, strict_dumps(out, indent=2) + "\n")
+        atomic_write_json(args.out, out)
     return 0
 
 
