@@ -32,6 +32,7 @@ SETTINGS = {
     "sac_batch_512": ({"sac.batch_size": 512}, False),
     "sac_hidden_64": ({"sac.hidden": 64}, False),
     "elbo_batch_512": ({"encoder.batch_size": 512}, False),
+    "elbo_episode_times_32": ({"encoder.times_per_episode": 32}, False),
 }
 
 
