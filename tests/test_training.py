@@ -219,6 +219,40 @@ def test_persistent_warmup_holds_one_action_per_episode():
     assert exp.sac_updates == 2 * 5  # updates start with the last warm-up epoch
 
 
+@pytest.mark.parametrize("env,group", [("toy1d", "declared"), ("toy2d-c4", "declared"), ("toy1d", "trivial")])
+def test_probe_steps_take_full_steps_along_the_orbit_of_the_first_action_axis(env, group):
+    cfg = tiny_cfg(**{"env.name": env, "env.group": group, "train.probe_steps": 2, "train.initial_epochs": 1})
+    cfg.encoder.latent_dim = 2 if env == "toy2d-c4" else 1
+    exp = StableExperiment(cfg)
+    exp.run_epoch()  # warm-up: held actions, no probe
+    assert not torch.allclose(exp.replay.act[:4, :2].abs(), torch.ones(1))
+    torch.manual_seed(3)
+    exp.run_epoch()
+    act = exp.replay.act[4:8]  # the policy's episodes
+    orbit = torch.as_tensor(exp.agent.spaces.action.matrices, dtype=torch.float32)[:, :, 0]
+    for episode in act:
+        assert torch.equal(episode[0], episode[1]), "one probe per episode, held for its probe steps"
+        assert (episode[0] - orbit).abs().sum(-1).min() == 0, "a probe is an image of the first axis"
+        assert not torch.equal(episode[2], episode[0]), "the policy acts after the probe"
+    probes = {tuple(e[0].tolist()) for e in act}
+    if group == "trivial":
+        assert probes == {tuple(orbit[0].tolist())}  # the identity only: always the same probe
+    results, rollouts = exp.evaluate()
+    for ro in rollouts.values():
+        assert torch.all((ro.act[:, 0] - orbit[:, None]).abs().sum(-1).min(0).values == 0)
+
+
+def test_probe_actions_cover_the_orbit_uniformly():
+    from stable_metarl.collection.collector import probe_actions
+
+    exp = StableExperiment(tiny_cfg(**{"env.name": "toy2d-c4", "encoder.latent_dim": 2}))
+    torch.manual_seed(0)
+    probes = probe_actions(exp.agent.spaces.action, 4000)
+    values, counts = torch.unique(probes, dim=0, return_counts=True)
+    assert len(values) == 4 and torch.all(values.abs().sum(-1) == 1)  # the four axis directions
+    assert counts.min() > 850 and counts.max() < 1150
+
+
 def test_encoder_freezes_after_encoder_epochs_and_its_encodings_stay_valid():
     exp = StableExperiment(tiny_cfg(**{"train.encoder_epochs": 2, "train.epochs": 4}))
     exp.run_epoch()

@@ -129,6 +129,11 @@ class TrainConfig:
     grid_range: float = 6.0  #: "grid": the grid spans [-grid_range, grid_range] per axis
     grid_smoothing: float = 1.0  #: "grid": std, in grid spacings, each component is smoothed with
     symmetry_breaking: str = "latent_sample"  #: "latent_sample" | "stochastic_first_action" | "none"
+    #: experimental: the first N actions of every episode after the warm-up, in training and
+    #: evaluation, are a full step along the first action axis, turned by a group element drawn
+    #: per episode (always the identity for the trivial group), so that the first rewards show
+    #: the task's side (0: none; on Toy1D it fixed the side near the start, not the speed)
+    probe_steps: int = 0
     #: evaluation acts with the policy's "mean" (the protocol of every result in benchmarks/) or
     #: "sample"s from it, as in training: on Toy2D the sampled moves where the agent stays are what
     #: its inference needs to place the goal (benchmarks/probes/stochastic_actions.py)
@@ -318,6 +323,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "train.epochs": (1, 10**7, False, False),
     "train.tasks_per_epoch": (1, 10**5, False, False),
     "train.initial_epochs": (0, 10**6, False, False),
+    "train.probe_steps": (0, 10**6, False, False),
     "train.start_range": (0, 1e6, False, False),
     "train.recon_steps": (0, 10**7, False, False),
     "train.initial_recon_steps": (0, 10**7, False, False),

@@ -82,6 +82,7 @@ class StableExperiment(ExperimentBase):
             tasks,
             deterministic=False,
             persistent_actions=self.epoch < tr.initial_epochs and tr.warmup_actions == "persistent",
+            probe_steps=tr.probe_steps,
             start_states=start,
         )
         self.replay.add(
@@ -181,6 +182,7 @@ class StableExperiment(ExperimentBase):
             self.eval_tasks,
             stochastic_first_action=self.cfg.train.symmetry_breaking == "stochastic_first_action",
             deterministic=self.cfg.train.eval_actions == "mean",
+            probe_steps=self.cfg.train.probe_steps,
         )
 
     def extra_optimizers(self) -> dict:

@@ -34,6 +34,15 @@ class Rollout:
         return self.rew.sum(1)
 
 
+def probe_actions(action_rep, batch: int) -> torch.Tensor:
+    """(batch, A): the full step along the first action axis, each turned by a group element
+    drawn uniformly. The set of probes is the axis's orbit, so the probing agent stays
+    equivariant in distribution: a mirrored task sees the mirrored probes as often."""
+    matrices = torch.as_tensor(action_rep.matrices, dtype=torch.float32)  # (|G|, A, A)
+    elements = torch.randint(matrices.shape[0], (batch,))
+    return matrices[elements, :, 0]
+
+
 @torch.no_grad()
 def rollout(
     agent,
@@ -44,6 +53,7 @@ def rollout(
     deterministic: bool,
     stochastic_first_action: bool = False,
     persistent_actions: bool = False,
+    probe_steps: int = 0,
     start_states: np.ndarray | None = None,
 ) -> Rollout:
     """One episode per task; ``agent.act(obs, enc, deterministic=)`` chooses the actions.
@@ -52,7 +62,8 @@ def rollout(
     the symmetric fixed point: at x = 0 with a symmetric belief, a deterministic equivariant
     policy outputs 0, SPEC §4). ``persistent_actions``: every episode holds one uniformly random
     action throughout (warm-up exploration: it travels far, so the data show which side the task
-    is on). ``start_states`` (B, d): where the episodes start (toy envs; default x = 0)."""
+    is on). ``probe_steps``: the first N actions are ``probe_actions`` (held actions take
+    precedence). ``start_states`` (B, d): where the episodes start (toy envs; default x = 0)."""
     batched_env.set_tasks(tasks)
     start = batched_env.reset() if start_states is None else batched_env.reset(start=start_states)
     obs = torch.as_tensor(start, dtype=torch.float32)
@@ -68,6 +79,7 @@ def rollout(
     agent.eval()
     state = belief.initial(B)
     held = torch.rand(B, a_dim) * 2 - 1 if persistent_actions else None
+    probe = probe_actions(agent.spaces.action, B) if probe_steps and held is None else None
     readouts = []
     for t in range(H + 1):
         readout = belief.encode(state)
@@ -75,7 +87,12 @@ def rollout(
         if t == H:
             break
         det = deterministic and not (stochastic_first_action and t == 0)
-        action = held if held is not None else agent.act(obs, readout.enc, deterministic=det)
+        if held is not None:
+            action = held
+        elif probe is not None and t < probe_steps:
+            action = probe
+        else:
+            action = agent.act(obs, readout.enc, deterministic=det)
         task_index[:, t] = batched_env.active_task_index()
         next_obs, rew, _ = batched_env.step(action.cpu().numpy().astype(np.float64))
         next_obs = torch.as_tensor(next_obs, dtype=torch.float32)

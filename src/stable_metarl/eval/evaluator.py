@@ -15,10 +15,16 @@ ANALYSES = {"goal_inference": goal_inference}
 
 
 def evaluate(
-    agent, env, tasks_by_split: dict, *, stochastic_first_action: bool, deterministic: bool = True
+    agent,
+    env,
+    tasks_by_split: dict,
+    *,
+    stochastic_first_action: bool,
+    deterministic: bool = True,
+    probe_steps: int = 0,
 ) -> tuple[dict, dict[str, Rollout]]:
-    """The policy's mean action (``deterministic``) or sampled actions; returns per-split mean
-    return and normalised score, and the rollouts."""
+    """The policy's mean action (``deterministic``) or sampled actions, after ``probe_steps``
+    probing actions; returns per-split mean return and normalised score, and the rollouts."""
     results, rollouts = {}, {}
     for split, tasks in tasks_by_split.items():
         batched = env.batched(len(tasks))
@@ -29,6 +35,7 @@ def evaluate(
             tasks,
             deterministic=deterministic,
             stochastic_first_action=stochastic_first_action,
+            probe_steps=probe_steps,
         )
         results[split] = rollout_results(env, tasks, ro)
         if hasattr(agent, "decoder") and not agent.encodings_fixed:
