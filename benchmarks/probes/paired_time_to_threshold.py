@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stable_metarl.utils.io import atomic_write_text, strict_dumps
+from stable_metarl.utils.io import atomic_write_json
 
 
 def env_steps_to(result: dict, split: str, threshold: str) -> float:
@@ -99,7 +99,7 @@ def main(argv=None) -> int:
         f"{len(out['pairs'])} seeds; sign test p = {out['sign_test_p']:.3f}"
     )
     if args.out:
-        atomic_write_text(args.out, strict_dumps(out, indent=2) + "\n")
+        atomic_write_json(args.out, out)
     return 0
 
 
