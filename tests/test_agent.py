@@ -51,12 +51,19 @@ def posterior_reps(sp):
 
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize(
-    "tie_orbits,input_layers,gradient", [(False, 0, 0), (True, 0, 0), (False, 2, 0), (False, 0, 3)]
+    "tie_orbits,input_layers,gradient,slope",
+    [(False, 0, 0, 0), (True, 0, 0, 0), (False, 2, 0, 0), (False, 0, 3, 0), (False, 0, 3, 2)],
 )
-def test_encoder_equivariant(case, tie_orbits, input_layers, gradient):
+def test_encoder_equivariant(case, tie_orbits, input_layers, gradient, slope):
     sp = spaces_for(case)
     enc = MixtureEncoder(
-        sp, 16, tie_orbits=tie_orbits, input_layers=input_layers, reward_gradient_scale=gradient
+        sp,
+        16,
+        tie_orbits=tie_orbits,
+        input_layers=input_layers,
+        reward_gradient_scale=gradient,
+        reward_slope_scale=slope,
+        reward_slope_min_step=0.5,
     ).double()
     randomise(enc)
     windows = torch.randn(6, 5, sp.transition.dim, dtype=torch.float64)
@@ -531,3 +538,22 @@ def test_reward_gradient_input_is_displacement_times_reward_change():
     assert x.shape[-1] == sp.transition.dim + d
     assert torch.allclose(x[:, -d:], 3.0 * (s_next - s) * dr)
     assert torch.allclose(x[:, :-d], tr * enc.input_scale)  # the transition itself, scaled as without it
+
+
+def test_reward_slope_input_keeps_its_size_at_any_speed():
+    sp = spaces_for("toy1d-C2")
+    enc = MixtureEncoder(sp, 16, reward_slope_scale=2.0, reward_slope_min_step=0.02)
+    d, a = sp.state.dim, sp.action.dim
+    # a step of length v toward a goal on the right with the reward -|x - g|: the change is +v
+    speeds = torch.tensor([0.2, 0.05, 0.01, 0.0])
+    tr = torch.zeros(len(speeds), sp.transition.dim)
+    tr[:, d + a + 1] = speeds  # s' - s, from s = 0
+    tr[:, -1] = speeds  # r - r_prev
+    x = enc.gru_input(tr)
+    assert x.shape[-1] == sp.transition.dim + d
+    expected = 2.0 * speeds**2 / (speeds**2 + 0.02**2)  # near 2 for real steps, 0 standing still
+    assert torch.allclose(x[:, -1], expected)
+    assert x[0, -1] > 1.95 and x[1, -1] > 1.7 and x[3, -1] == 0
+    both = MixtureEncoder(sp, 16, reward_gradient_scale=3.0, reward_slope_scale=2.0).gru_input(tr)
+    assert both.shape[-1] == sp.transition.dim + 2 * d  # gradient, then slope
+    assert torch.allclose(both[:, -1], x[:, -1]) and torch.allclose(both[:, -2], 3.0 * speeds**2)

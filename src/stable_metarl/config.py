@@ -47,6 +47,10 @@ class EncoderConfig:
     reward_input_scale: float = 0.1  #: rewards are multiplied by this before the GRU
     reward_change_scale: float = 5.0  #: scale of the reward change r - r_prev as a GRU input (0: none)
     reward_gradient_scale: float = 25.0  #: scale of (s' - s)(r - r_prev), a reward-gradient GRU input (0: none)
+    #: experimental: scale of the reward's slope along the step, (s' - s)(r - r_prev) / (|s' - s|^2
+    #: + reward_slope_min_step^2), a GRU input that does not vanish when the agent moves slowly (0: none)
+    reward_slope_scale: float = 0.0
+    reward_slope_min_step: float = 0.02  #: steps much shorter than this give the slope input ~ 0 (state units)
     num_channels: int = 1  #: C, qualitatively distinct task families
     num_clusters: int = 4  #: K, mixture components per channel (a multiple of |G|)
     latent_dim: int = 1  #: n, dimension of z (the task parameter's)
@@ -288,6 +292,8 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "encoder.reward_input_scale": (0, 1e6, True, False),
     "encoder.reward_change_scale": (0, 1e6, False, False),
     "encoder.reward_gradient_scale": (0, 1e6, False, False),
+    "encoder.reward_slope_scale": (0, 1e6, False, False),
+    "encoder.reward_slope_min_step": (0, 1e6, True, False),
     "encoder.num_channels": (1, 64, False, False),
     "encoder.num_clusters": (1, 1024, False, False),
     "encoder.latent_dim": (1, 64, False, False),

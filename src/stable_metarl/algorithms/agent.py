@@ -42,6 +42,8 @@ class StableAgent(nn.Module):
             tie_orbits=enc.tie_orbits,
             input_layers=enc.input_layers,
             reward_gradient_scale=enc.reward_gradient_scale,
+            reward_slope_scale=enc.reward_slope_scale,
+            reward_slope_min_step=enc.reward_slope_min_step,
         )
         self.prior = SymmetricPrior(
             self.spaces, sigma=enc.prior_sigma, grid_range=enc.prior_range, learn=enc.learn_prior

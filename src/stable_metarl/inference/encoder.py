@@ -54,6 +54,8 @@ class MixtureEncoder(nn.Module):
         tie_orbits: bool = False,
         input_layers: int = 0,
         reward_gradient_scale: float = 0.0,
+        reward_slope_scale: float = 0.0,
+        reward_slope_min_step: float = 0.02,
     ) -> None:
         super().__init__()
         self.spaces = spaces
@@ -73,6 +75,13 @@ class MixtureEncoder(nn.Module):
         # an equivariant GRU learns that product slowly (the side is what it must infer, and the
         # training goals cannot teach it a fixed answer).
         self.reward_gradient_scale = float(reward_gradient_scale)
+        # The same product over the squared step length: the reward's slope along the step. The
+        # product is quadratic in the step, so an agent that drifts slowly, hedging between two
+        # sides, feeds the GRU almost no evidence of either; the slope keeps its size at any speed
+        # and fades only for steps well below ``reward_slope_min_step``. |s' - s|^2 is invariant
+        # under the orthogonal state representations of every env here: still equivariant.
+        self.reward_slope_scale = float(reward_slope_scale)
+        self.reward_slope_min_step = float(reward_slope_min_step)
         h_rep = regular_hidden(spaces.group, hidden)
         # Optional ReLU layers on each transition before the GRU. Reading the task's side from a
         # transition takes products of sign-carrying inputs with invariant ones (sign(x) |r|),
@@ -81,6 +90,8 @@ class MixtureEncoder(nn.Module):
         self.features = None
         gru_in = spaces.transition
         if self.reward_gradient_scale > 0:
+            gru_in = direct_sum(gru_in, spaces.state)
+        if self.reward_slope_scale > 0:
             gru_in = direct_sum(gru_in, spaces.state)
         if input_layers > 0:
             self.features = nn.Sequential(EquivariantMLP(gru_in, [h_rep] * (input_layers - 1), h_rep), nn.ReLU())
@@ -133,11 +144,14 @@ class MixtureEncoder(nn.Module):
     def gru_input(self, transitions: torch.Tensor) -> torch.Tensor:
         """Transitions (..., D_tr) -> what the GRU reads: scaled, then through the input layers."""
         x = transitions * self.input_scale
+        lay = self.layout
+        displacement = transitions[..., lay.next_obs] - transitions[..., lay.obs]
+        change = transitions[..., lay.reward_change, None]
         if self.reward_gradient_scale > 0:
-            lay = self.layout
-            displacement = transitions[..., lay.next_obs] - transitions[..., lay.obs]
-            change = transitions[..., lay.reward_change, None]
             x = torch.cat([x, self.reward_gradient_scale * displacement * change], dim=-1)
+        if self.reward_slope_scale > 0:
+            length2 = displacement.square().sum(-1, keepdim=True) + self.reward_slope_min_step**2
+            x = torch.cat([x, self.reward_slope_scale * displacement * change / length2], dim=-1)
         if self.features is None:
             return x
         mask = transitions[..., self.layout.mask, None]  # a padded step stays a zero input
