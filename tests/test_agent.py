@@ -1,5 +1,7 @@
 """STABLE agent components: equivariance over every group element, analytic checks, gradient routing."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -22,7 +24,7 @@ from stable_metarl.inference import (
 from stable_metarl.nn import act, equivariance_error
 from stable_metarl.sac import EnsembleCritic, Policy
 from stable_metarl.spaces import build_spaces
-from stable_metarl.symmetry import direct_sum
+from stable_metarl.symmetry import Representation, direct_sum
 
 CASES = {
     "toy1d-C2": (Toy1D(), 1, 4),
@@ -557,3 +559,14 @@ def test_reward_slope_input_keeps_its_size_at_any_speed():
     both = MixtureEncoder(sp, 16, reward_gradient_scale=3.0, reward_slope_scale=2.0).gru_input(tr)
     assert both.shape[-1] == sp.transition.dim + 2 * d  # gradient, then slope
     assert torch.allclose(both[:, -1], x[:, -1]) and torch.allclose(both[:, -2], 3.0 * speeds**2)
+
+
+def test_reward_slope_input_refuses_a_state_representation_it_would_break():
+    # |s' - s| is invariant only under an orthogonal L: M = [[1, 1], [0, -1]] squares to the
+    # identity (a C2 representation) but stretches vectors
+    sp = spaces_for("toy1d-C2")
+    M = np.array([[1.0, 1.0], [0.0, -1.0]])
+    skewed = Representation(sp.group, np.stack([np.eye(2), M]), name="skewed")
+    with pytest.raises(ValueError, match="orthogonal state representation"):
+        MixtureEncoder(dataclasses.replace(sp, state=skewed), 16, reward_slope_scale=1.0)
+    MixtureEncoder(sp, 16, reward_slope_scale=1.0)  # Toy1D's sign flip is orthogonal

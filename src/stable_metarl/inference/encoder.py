@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -82,6 +83,13 @@ class MixtureEncoder(nn.Module):
         # under the orthogonal state representations of every env here: still equivariant.
         self.reward_slope_scale = float(reward_slope_scale)
         self.reward_slope_min_step = float(reward_slope_min_step)
+        if self.reward_slope_scale > 0:
+            L = spaces.state.matrices
+            if not np.allclose(L @ L.transpose(0, 2, 1), np.eye(L.shape[-1]), atol=1e-8):
+                raise ValueError(
+                    "reward_slope_scale > 0 needs an orthogonal state representation (|s' - s| "
+                    "must be invariant); this env's is not: expected encoder.reward_slope_scale=0"
+                )
         h_rep = regular_hidden(spaces.group, hidden)
         # Optional ReLU layers on each transition before the GRU. Reading the task's side from a
         # transition takes products of sign-carrying inputs with invariant ones (sign(x) |r|),
@@ -144,9 +152,10 @@ class MixtureEncoder(nn.Module):
     def gru_input(self, transitions: torch.Tensor) -> torch.Tensor:
         """Transitions (..., D_tr) -> what the GRU reads: scaled, then through the input layers."""
         x = transitions * self.input_scale
-        lay = self.layout
-        displacement = transitions[..., lay.next_obs] - transitions[..., lay.obs]
-        change = transitions[..., lay.reward_change, None]
+        if self.reward_gradient_scale > 0 or self.reward_slope_scale > 0:
+            lay = self.layout
+            displacement = transitions[..., lay.next_obs] - transitions[..., lay.obs]
+            change = transitions[..., lay.reward_change, None]
         if self.reward_gradient_scale > 0:
             x = torch.cat([x, self.reward_gradient_scale * displacement * change], dim=-1)
         if self.reward_slope_scale > 0:
