@@ -238,6 +238,16 @@ def test_a_key_counts_only_for_the_runs_that_read_it():
     for method, differs in (("stable", False), ("oracle", False), ("pearl", True)):
         have, want = (job_config("toy1d", method, 0, {**TINY, "pearl.kl_weight": w}) for w in (0.1, 0.004))
         assert ("pearl.kl_weight" in config_differences(have, want)) is differs, method
+    # the latent noise of the policy's z counts only where the policy reads a sampled z
+    for method, differs in (
+        ("stable", True),
+        ("tigr", True),
+        ("abl_belief", False),
+        ("oracle", False),
+        ("pearl", False),
+    ):
+        have, want = (job_config("toy1d", method, 0, {**TINY, "train.eval_latent_noise": v}) for v in (-1, 0))
+        assert ("train.eval_latent_noise" in config_differences(have, want)) is differs, method
     # how a parallel run splits its SAC updates counts only where the ELBO runs in parallel
     for parallel, differs in ((False, False), (True, True)):
         have, want = (

@@ -137,6 +137,50 @@ def test_eval_command_samples_actions_on_request(tmp_path, capsys):
         protocols.append(json.loads(capsys.readouterr().out)["eval_actions"])
     assert protocols == ["mean", "sample"]  # the run's own protocol, then the one asked for
     assert load_experiment(run).cfg.train.eval_actions == "mean"  # the run itself is unchanged
+    assert main(["eval", str(run), "--latent-noise", "0"]) == 0
+    assert json.loads(capsys.readouterr().out)["eval_latent_noise"] == 0
+    assert load_experiment(run).cfg.eval_latent_noise() == 1  # the training's, as saved
+
+
+def sampled_latents_and_component_means(ro, agent):
+    """The z each step of an evaluation rollout read, and every component's mean there."""
+    C = agent.spaces.num_channels
+    n = agent.spaces.latent.dim
+    return ro.enc[..., C : C + n], ro.component_means  # both (B, H + 1, ...): before step t
+
+
+@pytest.mark.parametrize("noise", [0.0, 1.0])
+def test_eval_latent_noise_sets_evaluations_z_alone(noise):
+    """train.eval_latent_noise=0 evaluates with the sampled component's mean as z; 1 samples
+    around it as training does; the experiment's own latent noise is unchanged afterwards."""
+    exp = StableExperiment(tiny_cfg(**{"train.eval_latent_noise": noise}))
+    _, rollouts = exp.evaluate()
+    z, means = sampled_latents_and_component_means(rollouts["test"], exp.agent)
+    nearest = (means - z[:, :, None]).abs().amax(-1).amin(-1)  # distance to the closest mean
+    if noise == 0:
+        assert nearest.max() < 1e-6
+    else:
+        assert nearest.max() > 1e-3
+    assert exp.agent.task_rep.latent_noise == exp.cfg.train.latent_noise
+
+
+def test_eval_latent_noise_leaves_training_unchanged(tmp_path):
+    """Evaluation draws the same random numbers at any eval_latent_noise, so a run trains the
+    same; only what its evaluations score differs."""
+    base = read_metrics(train(tiny_cfg(), tmp_path / "a", progress=False).run_dir)
+    other = read_metrics(train(tiny_cfg(**{"train.eval_latent_noise": 0}), tmp_path / "b", progress=False).run_dir)
+    trained = [{k: v for k, v in r.items() if not k.startswith("eval/")} for r in base]
+    assert trained == [{k: v for k, v in r.items() if not k.startswith("eval/")} for r in other]
+    evals = [(r.get("eval/test_score"), o.get("eval/test_score")) for r, o in zip(base, other, strict=True)]
+    assert any(a is not None and a != b for a, b in evals)
+
+
+def test_eval_latent_noise_between_minus_one_and_zero_is_refused():
+    with pytest.raises(ConfigError, match="train.eval_latent_noise=-0.5"):
+        tiny_cfg(**{"train.eval_latent_noise": -0.5}).validate()
+    cfg = tiny_cfg(**{"train.latent_noise": 0.5})
+    assert cfg.eval_latent_noise() == 0.5  # -1: the training's
+    assert tiny_cfg(**{"train.eval_latent_noise": 0}).eval_latent_noise() == 0
 
 
 @pytest.mark.parametrize("context", ["episode", "window"])

@@ -70,9 +70,14 @@ def _eval(args) -> int:
     exp = load_experiment(args.run_dir)
     if args.actions:  # evaluation only: the run's training is not touched
         exp.cfg.train.eval_actions = args.actions
+    if args.latent_noise is not None:
+        if args.latent_noise < 0:
+            raise SystemExit(f"--latent-noise={args.latent_noise}: expected a value >= 0")
+        exp.cfg.train.eval_latent_noise = args.latent_noise
     results, _ = exp.evaluate()
     out = {split: {k: v for k, v in r.items() if k != "scores"} for split, r in results.items()}
-    print(strict_dumps({"epoch": exp.epoch, "eval_actions": exp.cfg.train.eval_actions, **out}, indent=2))
+    protocol = {"eval_actions": exp.cfg.train.eval_actions, "eval_latent_noise": exp.cfg.eval_latent_noise()}
+    print(strict_dumps({"epoch": exp.epoch, **protocol, **out}, indent=2))
     return 0
 
 
@@ -186,6 +191,12 @@ def main(argv: list[str] | None = None) -> int:
         "--actions",
         choices=["mean", "sample"],
         help="act with the policy's mean or sample from it (default: the run's train.eval_actions)",
+    )
+    p.add_argument(
+        "--latent-noise",
+        type=float,
+        help="the std multiple the policy's z is sampled with around its component's mean; 0: the mean "
+        "(default: the run's train.eval_latent_noise)",
     )
     p.set_defaults(fn=_eval)
     p = sub.add_parser("report", help="figures and a Markdown summary of runs and sweeps (RUN_DIR or SWEEP_DIR)")

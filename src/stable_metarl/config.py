@@ -124,6 +124,11 @@ class TrainConfig:
     channel_slots: bool = False  #: experimental: "sample" puts z in its channel's own slot (did not help)
     oracle_scale: float = 0.2  #: "oracle": the task parameter is multiplied by this
     latent_noise: float = 1.0  #: "sample": z = mean + latent_noise * std * eps of the sampled component
+    #: "sample": latent_noise in evaluation alone (-1: the training's). The std-sized offset is
+    #: drawn once per episode, so it moves the goal the policy heads for for the whole episode;
+    #: 0 evaluates with the sampled component's mean, as the mean action leaves out the policy's
+    #: noise. Training, and the random draws it makes, are the same either way
+    eval_latent_noise: float = -1.0
     #: "sample": the component is drawn from p^(1/T) / sum p^(1/T) of the posterior p. 1 is posterior
     #: sampling; below 1 the draw leans to the likeliest component, while an exact tie (the symmetric
     #: start) still breaks at random. The draw is fixed per episode, so at 1 a component with a
@@ -202,6 +207,11 @@ class ExperimentConfig:
         self._check_cross_fields()
         return self
 
+    def eval_latent_noise(self) -> float:
+        """The latent noise evaluation samples the policy's z with."""
+        tr = self.train
+        return tr.latent_noise if tr.eval_latent_noise < 0 else tr.eval_latent_noise
+
     def device_available(self) -> bool:
         """Whether this machine has ``train.device`` (a valid name is assumed)."""
         import torch
@@ -243,6 +253,11 @@ class ExperimentConfig:
             raise ConfigError(
                 f"train.parallel_inference=True: expected train.algorithm='stable' and train.device='cpu' (got "
                 f"{tr.algorithm!r} on {tr.device!r}): the worker process runs STABLE's ELBO steps on a CPU core"
+            )
+        if -1 < tr.eval_latent_noise < 0:
+            raise ConfigError(
+                f"train.eval_latent_noise={tr.eval_latent_noise!r}: expected -1 (the training's "
+                "latent_noise) or a value >= 0"
             )
         if tr.buffer_episodes < tr.tasks_per_epoch:
             raise ConfigError(
@@ -337,6 +352,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "train.policy_steps": (0, 10**7, False, False),
     "train.oracle_scale": (0, 1e6, True, False),
     "train.latent_noise": (0, 1e3, False, False),
+    "train.eval_latent_noise": (-1, 1e3, False, False),
     "train.component_temperature": (0, 1e3, True, False),
     "train.grid_resolution": (1, 1024, False, False),
     "train.grid_range": (0, 1e6, True, False),

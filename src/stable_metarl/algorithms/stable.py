@@ -176,14 +176,15 @@ class StableExperiment(ExperimentBase):
     # ------------------------------------------------------------------ evaluation and state
     @on_device
     def evaluate(self):
-        return evaluate(
-            self.agent,
-            self.env,
-            self.eval_tasks,
-            stochastic_first_action=self.cfg.train.symmetry_breaking == "stochastic_first_action",
-            deterministic=self.cfg.train.eval_actions == "mean",
-            probe_steps=self.cfg.train.probe_steps,
-        )
+        with self.agent.task_rep.latent_noise_set_to(self.cfg.eval_latent_noise()):
+            return evaluate(
+                self.agent,
+                self.env,
+                self.eval_tasks,
+                stochastic_first_action=self.cfg.train.symmetry_breaking == "stochastic_first_action",
+                deterministic=self.cfg.train.eval_actions == "mean",
+                probe_steps=self.cfg.train.probe_steps,
+            )
 
     def extra_optimizers(self) -> dict:
         return {"inference_opt": self.elbo.opt}

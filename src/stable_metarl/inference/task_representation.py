@@ -5,6 +5,7 @@ All three are computed without gradient: the encoder learns only from the ELBO.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 
 import numpy as np
@@ -114,6 +115,15 @@ class TaskRepresentation:
             )
         onehot = torch.nn.functional.one_hot(families.long(), C).float()
         return torch.cat([onehot, self.oracle_scale * targets.float()], dim=-1)
+
+    @contextlib.contextmanager
+    def latent_noise_set_to(self, value: float):
+        """``latent_noise`` is ``value`` inside the block (evaluation's own), restored after it."""
+        before, self.latent_noise = self.latent_noise, float(value)
+        try:
+            yield self
+        finally:
+            self.latent_noise = before
 
     @torch.no_grad()
     def __call__(self, post: Posterior, noise: torch.Tensor | tuple | None = None) -> torch.Tensor:

@@ -155,7 +155,7 @@ _NOT_RESULT_KEYS = {"train.threads", "train.checkpoint_interval"}
 #: such as train.grid_smoothing, leaves every other method's results valid)
 _POLICY_INPUT_KEYS = {
     "grid": {"train.grid_resolution", "train.grid_range", "train.grid_smoothing"},
-    "sample": {"train.channel_slots"},
+    "sample": {"train.channel_slots", "train.latent_noise", "train.eval_latent_noise"},
 }
 
 
@@ -168,6 +168,7 @@ def _unread_keys(cfg: ExperimentConfig) -> set[str]:
     keys = flatten(cfg.to_dict())
     if cfg.train.algorithm == "pearl":  # a changed STABLE encoder leaves PEARL's results valid
         unread |= {k for k in keys if k.startswith("encoder.")} - _PEARL_READS
+        unread |= _POLICY_INPUT_KEYS["sample"]  # PEARL's policy reads its own z
     else:  # and a changed PEARL default leaves every other method's (only algorithms/pearl.py reads them)
         unread |= {k for k in keys if k.startswith("pearl.")}
     if not cfg.train.parallel_inference:  # a run in order never reads how the parallel one splits
