@@ -140,6 +140,8 @@ def test_eval_command_samples_actions_on_request(tmp_path, capsys):
     assert main(["eval", str(run), "--latent-noise", "0"]) == 0
     assert json.loads(capsys.readouterr().out)["eval_latent_noise"] == 0
     assert load_experiment(run).cfg.eval_latent_noise() == 1  # the training's, as saved
+    assert main(["eval", str(run), "--latent-noise", "-0.5"]) == 2
+    assert "train.eval_latent_noise=-0.5" in capsys.readouterr().err
 
 
 def sampled_latents_and_component_means(ro, agent):

@@ -1,5 +1,5 @@
 """What the latent noise of evaluation changes: each run's last checkpoint evaluated with z
-sampled around its component's mean (as in training) and with the mean itself.
+sampled around its component's mean (noise 1, as the recipe trains) and with the mean itself (0).
 
 The policy input "sample" reads z = mean + noise * std * eps of a component drawn from the
 posterior, with eps drawn once per episode. The component draw breaks the mirror symmetry; the

@@ -70,10 +70,9 @@ def _eval(args) -> int:
     exp = load_experiment(args.run_dir)
     if args.actions:  # evaluation only: the run's training is not touched
         exp.cfg.train.eval_actions = args.actions
-    if args.latent_noise is not None:
-        if args.latent_noise < 0:
-            raise SystemExit(f"--latent-noise={args.latent_noise}: expected a value >= 0")
+    if args.latent_noise is not None:  # checked as the config key it sets
         exp.cfg.train.eval_latent_noise = args.latent_noise
+        exp.cfg.validate(check_device=False)
     results, _ = exp.evaluate()
     out = {split: {k: v for k, v in r.items() if k != "scores"} for split, r in results.items()}
     protocol = {"eval_actions": exp.cfg.train.eval_actions, "eval_latent_noise": exp.cfg.eval_latent_noise()}
@@ -195,8 +194,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--latent-noise",
         type=float,
-        help="the std multiple the policy's z is sampled with around its component's mean; 0: the mean "
-        "(default: the run's train.eval_latent_noise)",
+        help="the std multiple the policy's z is sampled with around its component's mean; 0: the mean, "
+        "-1: the training's (default: the run's train.eval_latent_noise)",
     )
     p.set_defaults(fn=_eval)
     p = sub.add_parser("report", help="figures and a Markdown summary of runs and sweeps (RUN_DIR or SWEEP_DIR)")
