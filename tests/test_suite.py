@@ -132,6 +132,16 @@ def test_suite_runs_skips_done_jobs_resumes_killed_ones_and_writes_results(tmp_p
     assert (tmp_path / "figures" / "encoding.png").read_bytes() != encoding
 
 
+def test_toy1d_multi_tables_task_channels_only_for_a_mixture_belief(tmp_path):
+    # the oracle is told the task and PEARL infers one Gaussian: neither has channels to table
+    kw = {"results_dir": tmp_path / "results", "runs_dir": tmp_path / "runs", "overrides": TINY}
+    run_suite(["toy1d-multi"], ["stable", "oracle", "pearl"], [0], log=lambda _: None, **kw)
+    folder = tmp_path / "results" / "toy1d-multi"
+    result = {m: json.loads((folder / m / "seed0.json").read_text()) for m in ("stable", "oracle", "pearl")}
+    assert set(result["stable"]["channels"]) == {"test", "ood"}
+    assert "channels" not in result["oracle"] and "channels" not in result["pearl"]
+
+
 def test_the_suites_own_results_are_told_from_a_pilots_by_their_folder(tmp_path):
     assert is_suite_results(tmp_path / "main" / "benchmarks" / "results" / "suite")
     assert is_suite_results(tmp_path / "results" / "pilots" / ".." / "suite")

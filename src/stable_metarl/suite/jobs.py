@@ -255,7 +255,8 @@ def run_job(env: str, method: str, seed: int, *, results_dir: Path, runs_dir: Pa
         }
         out["readaptation"] = {split: summarize_readaptation(eps) for split, eps in episodes.items()}
         out["readaptation_episodes"] = episodes
-    if env == "toy1d-multi" and method != "pearl":
+    # the channel table reads the mixture's components: the oracle's and PEARL's beliefs have one
+    if env == "toy1d-multi" and all(ro.posterior_probs.shape[-1] > 1 for ro in rollouts.values()):
         out["channels"] = {}
         for split, ro in rollouts.items():
             fams = np.array([t.family for t in exp.eval_tasks[split]])
