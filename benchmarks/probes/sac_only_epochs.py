@@ -2,8 +2,10 @@
 
 Evaluates the last checkpoint, then runs ``--epochs`` epochs of SAC updates alone (the encoder,
 the decoders and the replay unchanged) and evaluates after each. A policy that only lagged a
-moved encoder recovers; one that keeps falling has a critic or policy that diverged. The run
-directory is not written to.
+moved encoder recovers; one that keeps falling has a critic or policy that diverged. Each
+evaluation gives the mean score per split and, per task family, the IQM over its tasks (on
+Toy1D-multi the mean is ruled by the few velocity targets nearest 0). The run directory is not
+written to.
 
     python benchmarks/probes/sac_only_epochs.py RUN_DIR [--epochs 3] [--out FILE]
 """
@@ -18,13 +20,23 @@ import numpy as np
 import torch
 
 from stable_metarl.algorithms.runner import load_experiment
+from stable_metarl.eval.metrics import iqm
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
-def scores(exp) -> dict[str, float]:
+def scores(exp) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
+    """(mean score per split, {split: {family: IQM over the family's tasks}})."""
     torch.manual_seed(0)  # the same evaluation noise at every call
     final, _ = exp.evaluate()
-    return {split: float(np.mean(res["scores"])) for split, res in final.items()}
+    means = {split: float(np.mean(res["scores"])) for split, res in final.items()}
+    families = {}
+    for split, res in final.items():
+        names = [task.family_name for task in exp.eval_tasks[split]]
+        families[split] = {
+            name: iqm([s for s, n in zip(res["scores"], names, strict=True) if n == name])
+            for name in sorted(set(names))
+        }
+    return means, families
 
 
 def main(argv=None) -> int:
@@ -39,13 +51,19 @@ def main(argv=None) -> int:
     exp = load_experiment(args.run_dir)
     if not hasattr(exp, "train_policy"):
         ap.error(f"{args.run_dir}: train.algorithm {exp.cfg.train.algorithm!r} has no SAC-only epoch")
-    rows = [{"sac_only_epochs": 0, "scores": scores(exp)}]
+    means, families = scores(exp)
+    rows = [{"sac_only_epochs": 0, "scores": means, "family_iqm": families}]
     for k in range(args.epochs):
         stats = exp.train_policy()  # the last update's SAC statistics
-        rows.append({"sac_only_epochs": k + 1, "scores": scores(exp), "sac": {n: float(v) for n, v in stats.items()}})
+        means, families = scores(exp)
+        sac = {n: float(v) for n, v in stats.items()}
+        rows.append({"sac_only_epochs": k + 1, "scores": means, "family_iqm": families, "sac": sac})
     for row in rows:
         line = "  ".join(f"{split} {v:.3f}" for split, v in row["scores"].items())
-        print(f"after {row['sac_only_epochs']} SAC-only epochs: {line}")
+        fams = "  ".join(
+            f"{split} {name} IQM {v:.3f}" for split, block in row["family_iqm"].items() for name, v in block.items()
+        )
+        print(f"after {row['sac_only_epochs']} SAC-only epochs: {line}  ({fams})")
     if args.out:
         record = {"run_dir": str(args.run_dir), "epoch": exp.epoch, "rows": rows}
         atomic_write_text(args.out, strict_dumps(record, indent=2))
