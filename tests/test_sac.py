@@ -1,8 +1,10 @@
 """SAC losses on hand-made batches (the loss is a testable unit)."""
 
 import copy
+import dataclasses
 import math
 
+import pytest
 import torch
 
 from stable_metarl.envs import Toy1D
@@ -17,6 +19,7 @@ from stable_metarl.sac import (
     policy_loss,
     polyak_update,
 )
+from stable_metarl.sac.losses import channel_weights
 from stable_metarl.spaces import build_spaces
 from stable_metarl.symmetry import direct_sum
 
@@ -57,6 +60,40 @@ def test_critic_target_formula():
     squashed = torch.sign(batch.rew) * torch.log1p(batch.rew.abs())
     assert torch.allclose(y_log - y, 0.5 * (squashed - batch.rew), atol=1e-6)
     assert not torch.allclose(y_log, y)
+
+
+def test_channel_weights_count_each_channel_in_its_own_units():
+    torch.manual_seed(0)
+    wide, narrow = torch.randn(40) * 10.0, torch.randn(24) * 0.1
+    target, channel = torch.cat([wide, narrow]), torch.tensor([0] * 40 + [1] * 24)
+    w = channel_weights(target, channel, 2.0)
+    assert torch.isclose(w.mean(), torch.tensor(1.0))
+    # constant within a channel, std_c^-2 between them
+    assert torch.allclose(w[:40], w[0]) and torch.allclose(w[40:], w[40])
+    assert torch.isclose(w[40] / w[0], (wide.std() / narrow.std()) ** 2, rtol=1e-4)
+    # every channel's weighted squared spread about its own mean is then the same
+    spread = [(w[channel == c] * (target[channel == c] - target[channel == c].mean()) ** 2).sum() for c in (0, 1)]
+    assert torch.isclose(spread[0] / 39, spread[1] / 23, rtol=1e-4)
+    # one channel alone: plain weights; a channel of one transition takes the batch's std
+    assert torch.allclose(channel_weights(target, torch.zeros(64, dtype=torch.long), 2.0), torch.ones(64))
+    lone = channel_weights(target, torch.tensor([0] * 63 + [1]), 1.0)
+    assert torch.isclose(lone[-1] / lone[0], target[:63].std() / target.std(), rtol=1e-4)
+
+
+def test_critic_loss_with_channel_power():
+    sp, pol, q, batch = parts()
+    target = torch.randn(batch.rew.shape[0])
+    plain, _ = critic_loss(batch, q, target)
+    assert torch.isclose(plain, critic_loss(batch, q, target, 0.0)[0])
+    channel = (torch.arange(target.shape[0]) % 2).long()
+    with torch.no_grad():
+        sq = (q(batch.obs, batch.act, batch.enc) - target[None]) ** 2
+    w = channel_weights(target, channel, 2.0)
+    weighted, _ = critic_loss(dataclasses.replace(batch, channel=channel), q, target, 2.0)
+    assert torch.isclose(weighted, 0.5 * (sq * w[None]).mean(1).sum(), rtol=1e-5)
+    assert not torch.isclose(weighted, plain)
+    with pytest.raises(ValueError, match="SACBatch.channel"):
+        critic_loss(batch, q, target, 2.0)
 
 
 def test_ensemble_equals_two_separate_critics():

@@ -85,6 +85,10 @@ class SACConfig:
     tau: float = 0.005  #: Polyak factor of the target critics
     reward_scale: float = 0.1  #: rewards are multiplied by this inside the critic target
     symlog_rewards: bool = False  #: experimental: the critic learns symlog returns (did not help Toy1D-multi)
+    #: p > 0: each critic error is weighted by std_c^-p of the batch's critic targets in its task
+    #: channel c (the policy input's one-hot), so a family with a narrow range of returns is fitted
+    #: in its own units; 0: one unweighted loss. PEARL, whose z names no channel, ignores it
+    critic_channel_power: float = 0.0
     target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
     init_alpha: float = 0.1  #: initial temperature
     learn_alpha: bool = True  #: tune the temperature toward the target entropy
@@ -286,6 +290,16 @@ class ExperimentConfig:
                 f"train.start_range={tr.start_range}: spread starts exist for the toy envs only, "
                 f"not env.name={self.env.name!r}; use 0"
             )
+        if (
+            self.sac.critic_channel_power > 0
+            and tr.algorithm == "stable"
+            and tr.policy_input not in ("sample", "oracle")
+        ):
+            raise ConfigError(
+                f"sac.critic_channel_power={self.sac.critic_channel_power}: expected 0 with "
+                f"train.policy_input={tr.policy_input!r}; the task channel it weights by is the one-hot "
+                "of the 'sample' and 'oracle' encodings"
+            )
         if tr.policy_input == "oracle" and enc.num_channels < facts.num_families:
             raise ConfigError(
                 f"encoder.num_channels={enc.num_channels}: train.policy_input='oracle' encodes the task family as "
@@ -330,6 +344,7 @@ RANGES: dict[str, tuple[float, float, bool, bool]] = {
     "sac.gamma": (0, 1, True, True),
     "sac.tau": (0, 1, True, False),
     "sac.reward_scale": (0, 1e6, True, False),
+    "sac.critic_channel_power": (0, 4, False, False),
     "sac.target_entropy_factor": (-100, 100, False, False),
     "sac.init_alpha": (0, 1e6, True, False),
     "pearl.latent_dim": (1, 64, False, False),

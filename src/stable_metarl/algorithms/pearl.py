@@ -14,7 +14,7 @@ Evaluation, reported separately (``eval/<split>_score`` is the zero-shot one, co
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import nn
@@ -84,7 +84,7 @@ class PearlAgent(nn.Module):
         )
         encoding = Representation.trivial(self.spaces.group, p.latent_dim)
         self.sac = sac_trainer_from_config(
-            sac,
+            replace(sac, critic_channel_power=0.0),  # PEARL's z names no task channel
             Policy(self.spaces, encoding, sac.hidden, sac.layers),
             EnsembleCritic(self.spaces, encoding, sac.hidden, sac.layers),
             a,

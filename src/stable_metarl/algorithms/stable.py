@@ -211,5 +211,7 @@ def sac_batch(agent: StableAgent, replay, batch_size: int, *, encode_on_the_fly:
     else:
         enc, next_enc = replay.encodings(rows, times), replay.encodings(rows, times + 1)
     obs, act, rew, next_obs = replay.steps(rows, times)
+    # the "sample" and "oracle" encodings open with the one-hot task channel
+    channel = enc[:, : agent.spaces.num_channels].argmax(-1) if agent.sac.critic_channel_power > 0 else None
     # toy and MuJoCo meta-tasks truncate, never terminate
-    return SACBatch(obs, act, rew, next_obs, torch.zeros(rows.shape[0]), enc, next_enc)
+    return SACBatch(obs, act, rew, next_obs, torch.zeros(rows.shape[0]), enc, next_enc, channel)

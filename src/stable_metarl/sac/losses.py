@@ -21,6 +21,7 @@ class SACBatch:
     done: torch.Tensor
     enc: torch.Tensor
     next_enc: torch.Tensor
+    channel: torch.Tensor | None = None  # (B,) the task channel of each encoding, where it names one
 
 
 def critic_target(
@@ -41,9 +42,34 @@ def critic_target(
         return reward_scale * r + gamma * (1.0 - batch.done) * (q_next - alpha * next_logp)
 
 
-def critic_loss(batch: SACBatch, critic: EnsembleCritic, target: torch.Tensor) -> tuple[torch.Tensor, dict]:
+def channel_weights(target: torch.Tensor, channel: torch.Tensor, power: float) -> torch.Tensor:
+    """(B,) weights std_c^-power of the targets of each transition's channel c, mean 1 over the
+    batch. A family whose returns span a small range (Toy1D-multi's velocities beside its goals)
+    then has its errors counted in its own units: with one loss over both, the critic fits the
+    wide family and leaves the narrow one's action differences below its error. A channel with
+    fewer than two transitions in the batch takes the batch's std."""
+    y = target.detach()
+    overall = y.std().clamp_min(1e-6)
+    std = torch.empty_like(y)
+    for c in torch.unique(channel):
+        members = channel == c
+        std[members] = y[members].std().clamp_min(1e-6) if members.sum() > 1 else overall
+    w = std.pow(-power)
+    return w / w.mean()
+
+
+def critic_loss(
+    batch: SACBatch, critic: EnsembleCritic, target: torch.Tensor, channel_power: float = 0.0
+) -> tuple[torch.Tensor, dict]:
+    """0.5 sum_i mean_b w_b (Q_i(s_b, a_b) - y_b)^2, w = 1, or ``channel_weights`` of the batch's
+    channels with ``channel_power`` > 0."""
     q = critic(batch.obs, batch.act, batch.enc)  # (members, B)
-    loss = 0.5 * ((q - target[None]) ** 2).mean(1).sum()
+    sq = (q - target[None]) ** 2
+    if channel_power > 0:
+        if batch.channel is None:
+            raise ValueError("channel_power > 0 needs the batch's task channels (SACBatch.channel)")
+        sq = sq * channel_weights(target, batch.channel, channel_power)[None]
+    loss = 0.5 * sq.mean(1).sum()
     return loss, {"sac/critic_loss": loss.item(), "sac/q_mean": q.mean().item()}
 
 

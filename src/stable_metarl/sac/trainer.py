@@ -46,6 +46,7 @@ class SACTrainer(torch.nn.Module):
         reward_scale: float,
         target_entropy_factor: float,
         symlog_rewards: bool = False,
+        critic_channel_power: float = 0.0,
         init_alpha: float,
         learn_alpha: bool,
     ) -> None:
@@ -57,6 +58,7 @@ class SACTrainer(torch.nn.Module):
         self.log_alpha = torch.nn.Parameter(torch.tensor(math.log(init_alpha)), requires_grad=learn_alpha)
         self.gamma, self.tau, self.reward_scale = gamma, tau, reward_scale
         self.symlog_rewards = symlog_rewards
+        self.critic_channel_power = float(critic_channel_power)
         self.target_entropy = -target_entropy_factor * action_dim
         self.learn_alpha = learn_alpha
         self.policy_opt = make_adam(policy.parameters(), lr)
@@ -85,7 +87,7 @@ class SACTrainer(torch.nn.Module):
         target = critic_target(
             batch, self.policy, self.target_critic, alpha, self.gamma, self.reward_scale, self.symlog_rewards
         )
-        c_loss, stats = critic_loss(batch, self.critic, target)
+        c_loss, stats = critic_loss(batch, self.critic, target, self.critic_channel_power)
         check_finite("sac/critic_loss", c_loss)
         total = c_loss if aux_loss is None else c_loss + aux_loss
         if aux_loss is not None:
@@ -135,6 +137,7 @@ def sac_trainer_from_config(sac_cfg, policy: Policy, critic: EnsembleCritic, act
         tau=sac_cfg.tau,
         reward_scale=sac_cfg.reward_scale,
         symlog_rewards=sac_cfg.symlog_rewards,
+        critic_channel_power=sac_cfg.critic_channel_power,
         target_entropy_factor=sac_cfg.target_entropy_factor,
         init_alpha=sac_cfg.init_alpha,
         learn_alpha=sac_cfg.learn_alpha,
