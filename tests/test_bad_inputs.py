@@ -84,6 +84,11 @@ BAD_OVERRIDES = [
     (["env.name=cheetah-vel", "train.start_range=1", "env.group=trivial", "encoder.num_clusters=2"], "start_range"),
     (["env.name=toy1d-nonstationary", "encoder.decode=trajectory"], "encoder.decode='trajectory'"),
     (["env.name=toy1d-multi", "train.policy_input=oracle", "train.symmetry_breaking=none"], "encoder.num_channels"),
+    (["sac.critic_channel_power=-1"], "sac.critic_channel_power=-1"),
+    (
+        ["sac.critic_channel_power=2", "train.policy_input=grid", "train.symmetry_breaking=stochastic_first_action"],
+        "sac.critic_channel_power=2.0",
+    ),
     (["sac.hidden"], "sac.hidden"),
     (["=3"], "unknown config key ''"),
     (["foo=1"], "unknown config key 'foo'"),

@@ -511,3 +511,23 @@ def test_summary_records_time_to_threshold_and_wall_clock(tmp_path):
             assert hit["env_steps"] == (None if first is None else s["eval_env_steps"][first])
     assert "first at:" in (tmp_path / "run" / "summary.md").read_text()
     assert "eval/test_side_prob_t5" in metrics[-1] and "eval/ood_goal_error_t20" in metrics[-1]  # Toy1D's probe
+
+
+def test_critic_channel_power_reads_the_encodings_channel_and_pearl_ignores_it():
+    """With sac.critic_channel_power > 0 a STABLE batch carries the task channel of each encoding
+    (its one-hot), and an update weights the critic by it; PEARL's z names no channel."""
+    cfg = tiny_config("toy1d_multi", **{"sac.critic_channel_power": 2.0})
+    exp = StableExperiment(cfg)
+    exp.collect()
+    batch = sac_batch(exp.agent, exp.replay, 64, encode_on_the_fly=False)
+    C = cfg.encoder.num_channels
+    assert torch.equal(batch.channel, batch.enc[:, :C].argmax(-1))
+    assert torch.allclose(batch.enc[:, :C].sum(-1), torch.ones(64))  # a one-hot: the channel is its index
+    stats = exp.agent.sac.update(batch)
+    assert np.isfinite(stats["sac/critic_loss"])
+    unweighted = tiny_config("toy1d_multi")
+    assert sac_batch(StableExperiment(unweighted).agent, exp.replay, 8, encode_on_the_fly=False).channel is None
+    from stable_metarl.algorithms.pearl import PearlExperiment
+
+    pearl = PearlExperiment(apply_overrides(cfg, {"train.algorithm": "pearl", "env.group": "trivial"}))
+    assert pearl.agent.sac.critic_channel_power == 0.0

@@ -7,7 +7,10 @@ evaluation gives the mean score per split and, per task family, the IQM over its
 Toy1D-multi the mean is ruled by the few velocity targets nearest 0). The run directory is not
 written to.
 
-    python benchmarks/probes/sac_only_epochs.py RUN_DIR [--epochs 3] [--out FILE]
+``--critic-channel-power P`` runs those epochs with ``sac.critic_channel_power=P`` instead of
+the run's own.
+
+    python benchmarks/probes/sac_only_epochs.py RUN_DIR [--epochs 3] [--critic-channel-power P] [--out FILE]
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--epochs", type=int, default=3)
+    ap.add_argument("--critic-channel-power", type=float, default=None)
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     if args.epochs < 1:
@@ -51,6 +55,12 @@ def main(argv=None) -> int:
     exp = load_experiment(args.run_dir)
     if not hasattr(exp, "train_policy"):
         ap.error(f"{args.run_dir}: train.algorithm {exp.cfg.train.algorithm!r} has no SAC-only epoch")
+    if args.critic_channel_power is not None:
+        if args.critic_channel_power < 0:
+            ap.error(f"--critic-channel-power {args.critic_channel_power}: expected a value >= 0")
+        if args.critic_channel_power > 0 and exp.cfg.train.policy_input not in ("sample", "oracle"):
+            ap.error(f"--critic-channel-power: the run's policy input {exp.cfg.train.policy_input!r} names no channel")
+        exp.agent.sac.critic_channel_power = args.critic_channel_power
     means, families = scores(exp)
     rows = [{"sac_only_epochs": 0, "scores": means, "family_iqm": families}]
     for k in range(args.epochs):
@@ -65,7 +75,8 @@ def main(argv=None) -> int:
         )
         print(f"after {row['sac_only_epochs']} SAC-only epochs: {line}  ({fams})")
     if args.out:
-        record = {"run_dir": str(args.run_dir), "epoch": exp.epoch, "rows": rows}
+        power = exp.agent.sac.critic_channel_power
+        record = {"run_dir": str(args.run_dir), "epoch": exp.epoch, "critic_channel_power": power, "rows": rows}
         atomic_write_text(args.out, strict_dumps(record, indent=2))
         print(f"wrote {args.out}")
     return 0
