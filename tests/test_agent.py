@@ -255,6 +255,15 @@ def test_policy_and_critic_equivariant_with_negative_control(case):
         equivariance_error(lambda *x: q(*x).T, [sp.state, sp.action, enc_rep], [sp.trivial.copies(2)], [s, a, e])
         < 1e-10
     )
+    # a twin per task channel: the channel read from the (invariant) one-hot keeps it invariant
+    per_channel = EnsembleCritic(sp, enc_rep, 32, 2, channels=sp.num_channels).double()
+    randomise(per_channel)
+    assert (
+        equivariance_error(
+            lambda *x: per_channel(*x).T, [sp.state, sp.action, enc_rep], [sp.trivial.copies(2)], [s, a, e]
+        )
+        < 1e-10
+    )
     # negative control: a plain critic of the same inputs is not invariant
     plain = torch.nn.Sequential(
         torch.nn.Linear(sp.state.dim + sp.action.dim + enc_rep.dim, 32), torch.nn.Tanh(), torch.nn.Linear(32, 1)

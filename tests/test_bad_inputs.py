@@ -86,6 +86,10 @@ BAD_OVERRIDES = [
     (["env.name=toy1d-multi", "train.policy_input=oracle", "train.symmetry_breaking=none"], "encoder.num_channels"),
     (["sac.critic_channel_power=-1"], "sac.critic_channel_power=-1"),
     (
+        ["sac.critic_per_channel=true", "train.policy_input=belief", "train.symmetry_breaking=stochastic_first_action"],
+        "sac.critic_per_channel=True",
+    ),
+    (
         ["sac.critic_channel_power=2", "train.policy_input=grid", "train.symmetry_breaking=stochastic_first_action"],
         "sac.critic_channel_power=2.0",
     ),

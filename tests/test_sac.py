@@ -96,6 +96,32 @@ def test_critic_loss_with_channel_power():
         critic_loss(batch, q, target, 2.0)
 
 
+def test_critic_per_channel_reads_and_trains_only_the_named_channels_twin():
+    torch.manual_seed(0)
+    sp = build_spaces(Toy1D().symmetry, latent_dim=1, num_clusters=2, num_channels=2, equivariant=True)
+    enc_rep = direct_sum(sp.channels, sp.latent)
+    critic = EnsembleCritic(sp, enc_rep, 16, 2, channels=2)
+    B = 12
+    s, a = torch.randn(B, 1), torch.rand(B, 1) * 2 - 1
+    channel = torch.tensor([0, 1] * (B // 2))
+    e = torch.cat([torch.nn.functional.one_hot(channel, 2).float(), torch.randn(B, 1)], dim=-1)
+    q = critic(s, a, e)
+    assert q.shape == (2, B)
+    with torch.no_grad():  # all four members: channel c's twin is members 2c and 2c + 1
+        x = torch.cat([s, a, e], dim=-1)
+        every = critic.net(x.unsqueeze(0).expand(4, *x.shape)).squeeze(-1)
+    for b in range(B):
+        c = int(channel[b])
+        assert torch.allclose(q[:, b], every[2 * c : 2 * c + 2, b])
+    # transitions of channel 0 alone leave channel 1's twin without a gradient
+    critic(s[channel == 0], a[channel == 0], e[channel == 0]).sum().backward()
+    for p in critic.parameters():
+        assert p.grad[2:].abs().max() == 0 and p.grad[:2].abs().max() > 0
+    # a channel count the encoding cannot name is refused
+    with pytest.raises(ValueError, match="channels=4"):
+        EnsembleCritic(sp, enc_rep, 16, 2, channels=4)
+
+
 def test_ensemble_equals_two_separate_critics():
     sp, pol, q, batch = parts()
     # member i of the ensemble is the same network as a single-member critic with its weights

@@ -531,3 +531,16 @@ def test_critic_channel_power_reads_the_encodings_channel_and_pearl_ignores_it()
 
     pearl = PearlExperiment(apply_overrides(cfg, {"train.algorithm": "pearl", "env.group": "trivial"}))
     assert pearl.agent.sac.critic_channel_power == 0.0
+
+
+def test_critic_per_channel_trains_resumes_and_pearl_keeps_one(tmp_path):
+    cfg = tiny_config("toy1d_multi", **{"sac.critic_per_channel": True, "train.epochs": 2})
+    result = train(cfg, tmp_path / "run", progress=False)
+    exp = load_experiment(result.run_dir)
+    assert exp.agent.sac.critic.channels == cfg.encoder.num_channels == 2
+    assert exp.agent.sac.target_critic.channels == 2
+    assert np.isfinite(read_metrics(result.run_dir)[-1]["sac/critic_loss"])
+    from stable_metarl.algorithms.pearl import PearlExperiment
+
+    pearl = PearlExperiment(apply_overrides(cfg, {"train.algorithm": "pearl", "env.group": "trivial"}))
+    assert pearl.agent.sac.critic.channels == 1

@@ -89,6 +89,9 @@ class SACConfig:
     #: channel c (the policy input's one-hot), so a family with a narrow range of returns is fitted
     #: in its own units; 0: one unweighted loss. PEARL, whose z names no channel, ignores it
     critic_channel_power: float = 0.0
+    #: a twin critic per task channel, each fitted on the transitions whose encoding names its
+    #: channel ("sample" and "oracle" policy inputs; PEARL, whose z names no channel, ignores it)
+    critic_per_channel: bool = False
     target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
     init_alpha: float = 0.1  #: initial temperature
     learn_alpha: bool = True  #: tune the temperature toward the target entropy
@@ -299,6 +302,11 @@ class ExperimentConfig:
                 f"sac.critic_channel_power={self.sac.critic_channel_power}: expected 0 with "
                 f"train.policy_input={tr.policy_input!r}; the task channel it weights by is the one-hot "
                 "of the 'sample' and 'oracle' encodings"
+            )
+        if self.sac.critic_per_channel and tr.algorithm == "stable" and tr.policy_input not in ("sample", "oracle"):
+            raise ConfigError(
+                f"sac.critic_per_channel=True: expected False with train.policy_input={tr.policy_input!r}; "
+                "the channel each critic serves is the one-hot of the 'sample' and 'oracle' encodings"
             )
         if tr.policy_input == "oracle" and enc.num_channels < facts.num_families:
             raise ConfigError(

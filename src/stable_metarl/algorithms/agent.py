@@ -77,7 +77,8 @@ class StableAgent(nn.Module):
             )
             encoding = Representation.trivial(sac_spaces.group, encoding.dim)
         policy = Policy(sac_spaces, encoding, sac.hidden, sac.layers)
-        critic = EnsembleCritic(sac_spaces, encoding, sac.hidden, sac.layers)
+        channels = enc.num_channels if sac.critic_per_channel else 1
+        critic = EnsembleCritic(sac_spaces, encoding, sac.hidden, sac.layers, channels=channels)
         self.sac = sac_trainer_from_config(sac, policy, critic, self.spaces.action.dim)
 
     @property

@@ -29,17 +29,37 @@ class Policy(nn.Module):
 
 
 class EnsembleCritic(nn.Module):
-    """Twin Q(s, a, e), invariant, evaluated as one batched ensemble: -> (members, B)."""
+    """Twin Q(s, a, e), invariant, evaluated as one batched ensemble: -> (members, B).
+
+    ``channels`` > 1: a twin per task channel, all evaluated as one ensemble; each transition
+    reads (and so trains) only the twin of the channel its encoding names in its leading one-hot
+    (the "sample" and "oracle" encodings). Families whose returns span very different ranges
+    then never share a fit: one critic over Toy1D-multi fits the goals' wide range and leaves the
+    velocities' action differences below its error. The channel is invariant, so each twin is.
+    """
 
     def __init__(
-        self, spaces: AgentSpaces, encoding: Representation, hidden: int, layers: int, members: int = 2
+        self,
+        spaces: AgentSpaces,
+        encoding: Representation,
+        hidden: int,
+        layers: int,
+        members: int = 2,
+        channels: int = 1,
     ) -> None:
         super().__init__()
+        if channels < 1 or channels > encoding.dim:
+            raise ValueError(f"channels={channels}: expected 1 to the encoding's dimension {encoding.dim}")
         h = regular_hidden(spaces.group, hidden)
         rep_in = direct_sum(spaces.state, spaces.action, encoding)
-        self.members = members
-        self.net = EquivariantMLP(rep_in, [h] * layers, spaces.trivial, ensemble=members)
+        self.members, self.channels = members, channels
+        self.net = EquivariantMLP(rep_in, [h] * layers, spaces.trivial, ensemble=members * channels)
 
     def forward(self, s: torch.Tensor, a: torch.Tensor, e: torch.Tensor) -> torch.Tensor:
         x = torch.cat([s, a, e], dim=-1)
-        return self.net(x.unsqueeze(0).expand(self.members, *x.shape)).squeeze(-1)
+        q = self.net(x.unsqueeze(0).expand(self.members * self.channels, *x.shape)).squeeze(-1)
+        if self.channels == 1:
+            return q
+        q = q.reshape(self.channels, self.members, *q.shape[1:])  # (C, members, B)
+        c = e[..., : self.channels].argmax(-1)  # (B,)
+        return q.gather(0, c.expand(1, self.members, *c.shape)).squeeze(0)

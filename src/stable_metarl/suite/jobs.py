@@ -169,7 +169,7 @@ def _unread_keys(cfg: ExperimentConfig) -> set[str]:
     if cfg.train.algorithm == "pearl":  # a changed STABLE encoder leaves PEARL's results valid
         unread |= {k for k in keys if k.startswith("encoder.")} - _PEARL_READS
         unread |= _POLICY_INPUT_KEYS["sample"]  # PEARL's policy reads its own z
-        unread.add("sac.critic_channel_power")  # which names no task channel
+        unread |= {"sac.critic_channel_power", "sac.critic_per_channel"}  # which names no task channel
     else:  # and a changed PEARL default leaves every other method's (only algorithms/pearl.py reads them)
         unread |= {k for k in keys if k.startswith("pearl.")}
     if not cfg.train.parallel_inference:  # a run in order never reads how the parallel one splits
