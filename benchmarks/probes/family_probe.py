@@ -2,7 +2,8 @@
 
 For every evaluation task (test and OOD), over the second half of the final policy's episode:
 the mean of the most likely posterior component (the encoder's estimate of the task parameter,
-in its own units), the mean probability of each task channel q(c), the mean action, the mean
+in its own units), the std of the component the policy read (where its input carries it: the
+"sample" input's confidence), the mean probability of each task channel q(c), the mean action, the mean
 velocity reached, and the task's score. Per family it
 summarises how often the agent stands still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of
 estimate and target (the latent's sign and scale are the encoder's own, and may differ between
@@ -42,6 +43,7 @@ def probe_run(run_dir: Path) -> dict:
         C = exp.cfg.encoder.num_channels
         probs = ro.posterior_probs[:, 1:][:, half]  # after each step of the second half
         q_c = probs.reshape(*probs.shape[:2], C, -1).sum(-1).mean(1).numpy()  # (B, C)
+        std = read_std(exp, ro.enc[:, 1:][:, half])  # (B,) or None
         tasks = []
         for b, task in enumerate(exp.eval_tasks[split]):
             tasks.append(
@@ -55,6 +57,7 @@ def probe_run(run_dir: Path) -> dict:
                     "score": float(final[split]["scores"][b]),
                     "channel_probs": q_c[b].tolist(),
                 }
+                | ({} if std is None else {"read_std": float(std[b])})
             )
         families = {}
         for name in sorted({t["family"] for t in tasks}):
@@ -69,11 +72,23 @@ def probe_run(run_dir: Path) -> dict:
                 "estimate_target_corr": float(np.corrcoef(est, target)[0, 1]) if len(fam) > 2 else float("nan"),
                 "channel_probs": np.mean([t["channel_probs"] for t in fam], axis=0).tolist(),
             }
+            if std is not None:
+                families[name]["median_read_std"] = float(np.median([t["read_std"] for t in fam]))
         goal_like = goal_reading(tasks)
         if goal_like is not None:
             families["velocity"]["read_as_goal"] = goal_like
         out["splits"][split] = {"families": families, "tasks": tasks}
     return out
+
+
+def read_std(exp, enc) -> np.ndarray | None:
+    """(B,) the mean std of the component the policy read, over the steps of ``enc`` (B, T, E),
+    where the encoding carries it: the "sample" input with its confidence ends with the log-std."""
+    rep = getattr(exp.agent, "task_rep", None)  # PEARL's agent reads its own z
+    if rep is None or rep.mode != "sample" or not rep.confidence:
+        return None
+    n = exp.cfg.encoder.latent_dim
+    return enc[..., -n:].exp().mean(dim=(1, 2)).numpy()
 
 
 def goal_reading(tasks: list[dict]) -> dict | None:
