@@ -85,12 +85,14 @@ class SACConfig:
     tau: float = 0.005  #: Polyak factor of the target critics
     reward_scale: float = 0.1  #: rewards are multiplied by this inside the critic target
     symlog_rewards: bool = False  #: experimental: the critic learns symlog returns (did not help Toy1D-multi)
-    #: p > 0: each critic error is weighted by std_c^-p of the batch's critic targets in its task
-    #: channel c (the policy input's one-hot), so a family with a narrow range of returns is fitted
-    #: in its own units; 0: one unweighted loss. PEARL, whose z names no channel, ignores it
+    #: experimental, p > 0: each critic error is weighted by std_c^-p of the batch's critic targets
+    #: in its task channel c (the policy input's one-hot), so a family with a narrow range of returns
+    #: is fitted in its own units; 0: one unweighted loss. PEARL, whose z names no channel, ignores
+    #: it. On Toy1D-multi p = 2 starved the goal family (docs/findings.md)
     critic_channel_power: float = 0.0
-    #: a twin critic per task channel, each fitted on the transitions whose encoding names its
-    #: channel ("sample" and "oracle" policy inputs; PEARL, whose z names no channel, ignores it)
+    #: experimental: a twin critic per task channel, each fitted on the transitions whose encoding
+    #: names its channel ("sample" and "oracle" policy inputs; PEARL ignores it). On Toy1D-multi it
+    #: kept the goal family and did not help the velocity one (docs/findings.md)
     critic_per_channel: bool = False
     target_entropy_factor: float = 1.0  #: target entropy = -factor * dim(A) (a key parameter of the report)
     init_alpha: float = 0.1  #: initial temperature
