@@ -44,8 +44,8 @@ def test_nan_stops_with_message_and_keeps_checkpoint(tmp_path, monkeypatch):
 
     real = losses.critic_loss
 
-    def poisoned(batch, critic, target):
-        loss, stats = real(batch, critic, target)
+    def poisoned(*args):
+        loss, stats = real(*args)
         return loss * float("nan"), stats
 
     monkeypatch.setattr("stable_metarl.sac.trainer.critic_loss", poisoned)
