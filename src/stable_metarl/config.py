@@ -295,21 +295,16 @@ class ExperimentConfig:
                 f"train.start_range={tr.start_range}: spread starts exist for the toy envs only, "
                 f"not env.name={self.env.name!r}; use 0"
             )
-        if (
-            self.sac.critic_channel_power > 0
-            and tr.algorithm == "stable"
-            and tr.policy_input not in ("sample", "oracle")
-        ):
-            raise ConfigError(
-                f"sac.critic_channel_power={self.sac.critic_channel_power}: expected 0 with "
-                f"train.policy_input={tr.policy_input!r}; the task channel it weights by is the one-hot "
-                "of the 'sample' and 'oracle' encodings"
-            )
-        if self.sac.critic_per_channel and tr.algorithm == "stable" and tr.policy_input not in ("sample", "oracle"):
-            raise ConfigError(
-                f"sac.critic_per_channel=True: expected False with train.policy_input={tr.policy_input!r}; "
-                "the channel each critic serves is the one-hot of the 'sample' and 'oracle' encodings"
-            )
+        if tr.algorithm == "stable" and tr.policy_input not in ("sample", "oracle"):
+            for key, value, off in (
+                ("sac.critic_channel_power", self.sac.critic_channel_power, 0.0),
+                ("sac.critic_per_channel", self.sac.critic_per_channel, False),
+            ):
+                if value != off:
+                    raise ConfigError(
+                        f"{key}={value!r}: expected {off!r} with train.policy_input={tr.policy_input!r}; "
+                        "the task channel it reads is the one-hot of the 'sample' and 'oracle' encodings"
+                    )
         if tr.policy_input == "oracle" and enc.num_channels < facts.num_families:
             raise ConfigError(
                 f"encoder.num_channels={enc.num_channels}: train.policy_input='oracle' encodes the task family as "

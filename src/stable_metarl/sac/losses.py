@@ -44,10 +44,9 @@ def critic_target(
 
 def channel_weights(target: torch.Tensor, channel: torch.Tensor, power: float) -> torch.Tensor:
     """(B,) weights std_c^-power of the targets of each transition's channel c, mean 1 over the
-    batch. A family whose returns span a small range (Toy1D-multi's velocities beside its goals)
-    then has its errors counted in its own units: with one loss over both, the critic fits the
-    wide family and leaves the narrow one's action differences below its error. A channel with
-    fewer than two transitions in the batch takes the batch's std."""
+    batch. With power 2 a family whose returns span a small range (Toy1D-multi's velocities
+    beside its goals) has its errors counted in its own units instead of below the wide family's.
+    A channel with fewer than two transitions in the batch takes the batch's std."""
     y = target.detach()
     overall = y.std().clamp_min(1e-6)
     std = torch.empty_like(y)

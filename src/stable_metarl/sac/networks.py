@@ -33,9 +33,10 @@ class EnsembleCritic(nn.Module):
 
     ``channels`` > 1: a twin per task channel, all evaluated as one ensemble; each transition
     reads (and so trains) only the twin of the channel its encoding names in its leading one-hot
-    (the "sample" and "oracle" encodings). Families whose returns span very different ranges
-    then never share a fit: one critic over Toy1D-multi fits the goals' wide range and leaves the
-    velocities' action differences below its error. The channel is invariant, so each twin is.
+    (the "sample" and "oracle" encodings), so families whose returns span very different ranges
+    never share a fit (on Toy1D-multi, where goal returns spread 30-40 times as wide as velocity
+    ones, it did not help the velocities: docs/findings.md). The channel is invariant, so each
+    twin is.
     """
 
     def __init__(
