@@ -18,7 +18,8 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.algorithms.stable import sac_batch
-from stable_metarl.sac.losses import channel_weights, critic_target
+from stable_metarl.sac import critic_target, encoding_channel
+from stable_metarl.sac.losses import channel_weights
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 POWERS = (1.0, 2.0)
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
     rows = []
     for i in range(args.batches):
         batch = sac_batch(exp.agent, exp.replay, exp.cfg.sac.batch_size, encode_on_the_fly=False)
-        channel = batch.enc[:, :C].argmax(-1)
+        channel = encoding_channel(batch.enc, C)
         with torch.no_grad():
             y = critic_target(batch, sac.policy, sac.target_critic, sac.alpha, sac.gamma, sac.reward_scale)
         weights = {p: channel_weights(y, channel, p) for p in POWERS}

@@ -28,7 +28,7 @@ from stable_metarl.algorithms.experiment import EpochTimer, ExperimentBase, on_d
 from stable_metarl.algorithms.inference_worker import InferenceWorker, inference_state, load_inference_state
 from stable_metarl.collection import Rollout, rollout
 from stable_metarl.eval.evaluator import evaluate
-from stable_metarl.sac import SACBatch
+from stable_metarl.sac import SACBatch, encoding_channel
 
 #: offsets the seed of the ELBO's own random stream (parallel_inference) from the main stream's
 _INFERENCE_STREAM = 7919
@@ -211,7 +211,6 @@ def sac_batch(agent: StableAgent, replay, batch_size: int, *, encode_on_the_fly:
     else:
         enc, next_enc = replay.encodings(rows, times), replay.encodings(rows, times + 1)
     obs, act, rew, next_obs = replay.steps(rows, times)
-    # the "sample" and "oracle" encodings open with the one-hot task channel
-    channel = enc[:, : agent.spaces.num_channels].argmax(-1) if agent.sac.critic_channel_power > 0 else None
+    channel = encoding_channel(enc, agent.spaces.num_channels) if agent.sac.critic_channel_power > 0 else None
     # toy and MuJoCo meta-tasks truncate, never terminate
     return SACBatch(obs, act, rew, next_obs, torch.zeros(rows.shape[0]), enc, next_enc, channel)

@@ -48,11 +48,12 @@ def channel_weights(target: torch.Tensor, channel: torch.Tensor, power: float) -
     beside its goals) has its errors counted in its own units instead of below the wide family's.
     A channel with fewer than two transitions in the batch takes the batch's std."""
     y = target.detach()
-    overall = y.std().clamp_min(1e-6)
-    std = torch.empty_like(y)
-    for c in torch.unique(channel):
-        members = channel == c
-        std[members] = y[members].std().clamp_min(1e-6) if members.sum() > 1 else overall
+    C = int(channel.max()) + 1
+    count = torch.bincount(channel, minlength=C).to(y)
+    mean = torch.zeros(C, dtype=y.dtype, device=y.device).index_add_(0, channel, y) / count.clamp_min(1)
+    sq = torch.zeros(C, dtype=y.dtype, device=y.device).index_add_(0, channel, (y - mean[channel]) ** 2)
+    std = (sq / (count - 1).clamp_min(1)).sqrt()  # unbiased, as Tensor.std
+    std = torch.where(count > 1, std, y.std()).clamp_min(1e-6)[channel]
     w = std.pow(-power)
     return w / w.mean()
 

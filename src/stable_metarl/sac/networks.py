@@ -28,6 +28,12 @@ class Policy(nn.Module):
         return tanh_gaussian_sample(mean, log_std, deterministic=deterministic)
 
 
+def encoding_channel(e: torch.Tensor, channels: int) -> torch.Tensor:
+    """(...,) the task channel an encoding (..., E) names: the index of its leading one-hot, as
+    the "sample" and "oracle" policy inputs open with it."""
+    return e[..., :channels].argmax(-1)
+
+
 class EnsembleCritic(nn.Module):
     """Twin Q(s, a, e), invariant, evaluated as one batched ensemble: -> (members, B).
 
@@ -62,5 +68,5 @@ class EnsembleCritic(nn.Module):
         if self.channels == 1:
             return q
         q = q.reshape(self.channels, self.members, *q.shape[1:])  # (C, members, B)
-        c = e[..., : self.channels].argmax(-1)  # (B,)
+        c = encoding_channel(e, self.channels)  # (B,)
         return q.gather(0, c.expand(1, self.members, *c.shape)).squeeze(0)
