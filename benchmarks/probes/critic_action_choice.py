@@ -1,14 +1,16 @@
 """Which action does a finished run's critic prefer, and how much does it prefer it?
 
 For every evaluation episode of the last checkpoint (test and OOD, the run's own evaluation
-protocol) and every ``--every``-th state of the episode's second half: the action on a grid of
-the first action axis that maximises min_i Q_i(s, a, enc), the policy's mean action there, and the
-critic's margin between its best action and the task's ideal one, where the task names one (a
-target velocity: the action that moves at v*). A policy that follows its critic's argmax to the
-wrong action has a critic that cannot tell the actions apart; one that strays from a right argmax
-has a policy step that lags. Per family it gives the median gaps and margins.
+protocol, or ``--actions mean|sample``) and every ``--every``-th state of the episode's second
+half: the action on a grid of the first action axis that maximises min_i Q_i(s, a, enc), the
+policy's mean action there, and the critic's margin between its best action and the task's
+ideal one, where the task names one (a target velocity: the action that moves at v*). A policy
+that follows its critic's argmax to the wrong action has a critic that cannot tell the actions
+apart; one that strays from a right argmax has a policy step that lags. Per family it gives the
+median gaps and margins.
 
-    python benchmarks/probes/critic_action_choice.py RUN_DIR [RUN_DIR ...] [--every 10] [--out FILE]
+    python benchmarks/probes/critic_action_choice.py RUN_DIR [RUN_DIR ...] [--every 10]
+        [--actions mean|sample] [--out FILE]
 """
 
 from __future__ import annotations
@@ -45,12 +47,14 @@ def ideal_action(task) -> float | None:
     return None
 
 
-def probe_run(run_dir: Path, every: int) -> dict:
+def probe_run(run_dir: Path, every: int, actions: str | None = None) -> dict:
     torch.manual_seed(0)  # the same evaluation episodes every time
     exp = load_experiment(run_dir)
+    if actions is not None:
+        exp.cfg.train.eval_actions = actions
     _, rollouts = exp.evaluate()
     sac = exp.agent.sac
-    out = {"run_dir": str(run_dir), "alpha": float(sac.alpha), "splits": {}}
+    out = {"run_dir": str(run_dir), "alpha": float(sac.alpha), "eval_actions": exp.cfg.train.eval_actions, "splits": {}}
     for split, ro in rollouts.items():
         H = ro.act.shape[1]
         steps = list(range(H // 2, H, every))
@@ -100,6 +104,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", type=Path, nargs="+")
     parser.add_argument("--every", type=int, default=10, help="every k-th state of the second half")
+    parser.add_argument("--actions", choices=("mean", "sample"), default=None, help="default: the run's")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if args.every < 1:
@@ -109,7 +114,7 @@ def main(argv=None) -> int:
     print("| run | split | family | tasks | policy to argmax | argmax to ideal | policy to ideal | margin | Q range |")
     print("|---|---|---|---|---|---|---|---|---|")
     for run_dir in args.run_dirs:
-        res = probe_run(run_dir, args.every)
+        res = probe_run(run_dir, args.every, args.actions)
         results.append(res)
         for split, block in res["splits"].items():
             for name, f in block["families"].items():

@@ -3,14 +3,21 @@
 For every evaluation task (test and OOD), over the second half of the final policy's episode:
 the mean of the most likely posterior component (the encoder's estimate of the task parameter,
 in its own units), the std of the component the policy read (where its input carries it: the
-"sample" input's confidence), the mean probability of each task channel q(c), the mean action, the mean
-velocity reached, and the task's score. Per family it
+"sample" input's confidence), the mean probability of each task channel q(c), the mean action, the std of the policy's
+Gaussian before its tanh (``policy_std``: how wide the actions are that training samples, where
+the protocol acts with the mean), the mean velocity reached, and the task's score. Per family it
 summarises how often the agent stands still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of
 estimate and target (the latent's sign and scale are the encoder's own, and may differ between
 families). For the velocity family it also checks whether each episode ends where the goal
 family's estimate-to-goal map would put a goal (``goal_reading``). Writes --out (JSON) if given.
 
-    python benchmarks/probes/family_probe.py RUN_DIR [RUN_DIR ...] [--out FILE] [--tasks]
+    python benchmarks/probes/family_probe.py RUN_DIR [RUN_DIR ...] [--actions mean|sample]
+        [--eval-tasks N] [--out FILE] [--tasks]
+
+``--actions`` evaluates with the policy's mean or with sampled actions (default: the run's
+``train.eval_actions``), as ``stable-metarl evaluate --actions`` does. ``--eval-tasks N`` draws
+N test and N OOD tasks from the run's seed instead of its own 20 and 20: with 7-13 tasks of a
+family per split, two evaluations of one checkpoint differ by up to 0.15 in a family's IQM.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stable_metarl.algorithms.experiment import task_pools
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
@@ -29,12 +37,22 @@ from stable_metarl.utils.io import atomic_write_text, strict_dumps
 STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
 
 
-def probe_run(run_dir: Path) -> dict:
+def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None = None) -> dict:
     torch.manual_seed(0)  # the episodes' latent-sampling noise: the same episodes every time
     exp = load_experiment(run_dir)
+    if actions is not None:
+        exp.cfg.train.eval_actions = actions
+    if eval_tasks is not None:
+        exp.cfg.env.num_test_tasks = exp.cfg.env.num_ood_tasks = eval_tasks
+        _, exp.eval_tasks = task_pools(exp.cfg, exp.env)
     final, rollouts = exp.evaluate()
     step = exp.env.step_size
-    out = {"run_dir": str(run_dir), "splits": {}}
+    out = {
+        "run_dir": str(run_dir),
+        "eval_actions": exp.cfg.train.eval_actions,
+        "eval_tasks": {split: len(tasks) for split, tasks in exp.eval_tasks.items()},
+        "splits": {},
+    }
     for split, ro in rollouts.items():
         H = ro.act.shape[1]
         half = slice(H // 2, H)
@@ -44,6 +62,7 @@ def probe_run(run_dir: Path) -> dict:
         probs = ro.posterior_probs[:, 1:][:, half]  # after each step of the second half
         q_c = probs.reshape(*probs.shape[:2], C, -1).sum(-1).mean(1).numpy()  # (B, C)
         std = read_std(exp, ro.enc[:, 1:][:, half])  # (B,) or None
+        spread = policy_std(exp, ro.obs[:, half], ro.enc[:, :-1][:, half])  # (B,) or None
         tasks = []
         for b, task in enumerate(exp.eval_tasks[split]):
             tasks.append(
@@ -58,6 +77,7 @@ def probe_run(run_dir: Path) -> dict:
                     "channel_probs": q_c[b].tolist(),
                 }
                 | ({} if std is None else {"read_std": float(std[b])})
+                | ({} if spread is None else {"policy_std": float(spread[b])})
             )
         families = {}
         for name in sorted({t["family"] for t in tasks}):
@@ -72,8 +92,9 @@ def probe_run(run_dir: Path) -> dict:
                 "estimate_target_corr": float(np.corrcoef(est, target)[0, 1]) if len(fam) > 2 else float("nan"),
                 "channel_probs": np.mean([t["channel_probs"] for t in fam], axis=0).tolist(),
             }
-            if std is not None:
-                families[name]["median_read_std"] = float(np.median([t["read_std"] for t in fam]))
+            for key in ("read_std", "policy_std"):
+                if key in fam[0]:
+                    families[name][f"median_{key}"] = float(np.median([t[key] for t in fam]))
         goal_like = goal_reading(tasks)
         if goal_like is not None:
             families["velocity"]["read_as_goal"] = goal_like
@@ -89,6 +110,17 @@ def read_std(exp, enc) -> np.ndarray | None:
         return None
     n = exp.cfg.encoder.latent_dim
     return enc[..., -n:].exp().mean(dim=(1, 2)).numpy()
+
+
+@torch.no_grad()
+def policy_std(exp, obs, enc) -> np.ndarray | None:
+    """(B,) the mean std of the policy's Gaussian before its tanh at the steps of ``obs`` (B, T, L),
+    read with the encodings it acted on, ``enc`` (B, T, E); None for an agent without one policy."""
+    policy = getattr(exp.agent, "policy", None)
+    if policy is None or not hasattr(policy, "distribution"):
+        return None
+    _, log_std = policy.distribution(obs.reshape(-1, obs.shape[-1]), enc.reshape(-1, enc.shape[-1]))
+    return log_std.exp().reshape(obs.shape[0], -1).mean(1).numpy()
 
 
 def goal_reading(tasks: list[dict]) -> dict | None:
@@ -115,19 +147,27 @@ def main(argv=None) -> int:
     parser.add_argument("run_dirs", type=Path, nargs="+")
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--tasks", action="store_true", help="also print every task")
+    parser.add_argument("--actions", choices=("mean", "sample"), default=None, help="default: the run's")
+    parser.add_argument("--eval-tasks", type=int, default=None, help="test and OOD tasks each (default: the run's)")
     args = parser.parse_args(argv)
+    if args.eval_tasks is not None and args.eval_tasks < 1:
+        parser.error(f"--eval-tasks {args.eval_tasks}: expected at least 1")
     results = []
-    print("| run | split | family | tasks | IQM score | median score | stands still | corr(estimate, target) | q(c) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| run | split | family | tasks | IQM score | median score | stands still | corr(estimate, target) | q(c) "
+        "| policy std |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for run_dir in args.run_dirs:
-        res = probe_run(run_dir)
+        res = probe_run(run_dir, args.actions, args.eval_tasks)
         results.append(res)
         for split, block in res["splits"].items():
             for name, f in block["families"].items():
                 print(
                     f"| {run_dir} | {split} | {name} | {f['tasks']} | {f['iqm_score']:.3f} | {f['median_score']:.2f} | "
                     f"{f['stands_still']:.2f} | {f['estimate_target_corr']:.2f} | "
-                    f"{' / '.join(f'{q:.2f}' for q in f['channel_probs'])} |"
+                    f"{' / '.join(f'{q:.2f}' for q in f['channel_probs'])} | "
+                    f"{f.get('median_policy_std', float('nan')):.3f} |"
                 )
             g = block["families"].get("velocity", {}).get("read_as_goal")
             if g is not None:

@@ -7,10 +7,13 @@ evaluation gives the mean score per split and, per task family, the IQM over its
 Toy1D-multi the mean is ruled by the few velocity targets nearest 0). The run directory is not
 written to.
 
-``--critic-channel-power P`` runs those epochs with ``sac.critic_channel_power=P`` instead of
-the run's own.
+``--critic-channel-power P`` and ``--target-entropy-factor F`` run those epochs with
+``sac.critic_channel_power=P`` or ``sac.target_entropy_factor=F`` instead of the run's own;
+``--actions`` evaluates with the policy's mean or with sampled actions (default: the run's
+``train.eval_actions``).
 
-    python benchmarks/probes/sac_only_epochs.py RUN_DIR [--epochs 3] [--critic-channel-power P] [--out FILE]
+    python benchmarks/probes/sac_only_epochs.py RUN_DIR [--epochs 3] [--critic-channel-power P]
+        [--target-entropy-factor F] [--actions mean|sample] [--out FILE]
 """
 
 from __future__ import annotations
@@ -47,6 +50,8 @@ def main(argv=None) -> int:
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--epochs", type=int, default=3)
     ap.add_argument("--critic-channel-power", type=float, default=None)
+    ap.add_argument("--target-entropy-factor", type=float, default=None)
+    ap.add_argument("--actions", choices=("mean", "sample"), default=None, help="default: the run's")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args(argv)
     if args.epochs < 1:
@@ -61,6 +66,12 @@ def main(argv=None) -> int:
         if args.critic_channel_power > 0 and exp.cfg.train.policy_input not in ("sample", "oracle"):
             ap.error(f"--critic-channel-power: the run's policy input {exp.cfg.train.policy_input!r} names no channel")
         exp.agent.sac.critic_channel_power = args.critic_channel_power
+    if args.target_entropy_factor is not None:
+        if args.target_entropy_factor <= 0:
+            ap.error(f"--target-entropy-factor {args.target_entropy_factor}: expected a value > 0")
+        exp.agent.sac.target_entropy = -args.target_entropy_factor * exp.agent.spaces.action.dim
+    if args.actions is not None:
+        exp.cfg.train.eval_actions = args.actions
     means, families = scores(exp)
     rows = [{"sac_only_epochs": 0, "scores": means, "family_iqm": families}]
     for k in range(args.epochs):
@@ -76,7 +87,14 @@ def main(argv=None) -> int:
         print(f"after {row['sac_only_epochs']} SAC-only epochs: {line}  ({fams})")
     if args.out:
         power = exp.agent.sac.critic_channel_power
-        record = {"run_dir": str(args.run_dir), "epoch": exp.epoch, "critic_channel_power": power, "rows": rows}
+        record = {
+            "run_dir": str(args.run_dir),
+            "epoch": exp.epoch,
+            "critic_channel_power": power,
+            "target_entropy": exp.agent.sac.target_entropy,
+            "eval_actions": exp.cfg.train.eval_actions,
+            "rows": rows,
+        }
         atomic_write_text(args.out, strict_dumps(record, indent=2))
         print(f"wrote {args.out}")
     return 0
