@@ -21,14 +21,14 @@ class SpreadFromEncoding(torch.nn.Module):
 
 
 def test_policy_std_is_the_per_episode_mean_of_each_steps_std():
-    exp = SimpleNamespace(agent=SimpleNamespace(policy=SpreadFromEncoding()))
+    exp = SimpleNamespace(agent=SimpleNamespace(sac=SimpleNamespace(policy=SpreadFromEncoding())))
     obs = torch.zeros(2, 3, 1)
     log_std = torch.log(torch.tensor([[0.1, 0.2, 0.3], [1.0, 1.0, 4.0]]))
     enc = torch.stack([log_std, torch.zeros(2, 3)], dim=-1)  # (B, T, E)
     np.testing.assert_allclose(probe.policy_std(exp, obs, enc), [0.2, 2.0], rtol=1e-6)
 
 
-def test_policy_std_is_none_for_an_agent_without_a_policy_distribution():
+def test_policy_std_is_none_for_an_agent_without_a_sac_policy():
     assert (
         probe.policy_std(SimpleNamespace(agent=SimpleNamespace()), torch.zeros(1, 1, 1), torch.zeros(1, 1, 1)) is None
     )

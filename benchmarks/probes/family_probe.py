@@ -60,7 +60,9 @@ def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None 
         vel = np.diff(x, axis=1) / step
         C = exp.cfg.encoder.num_channels
         probs = ro.posterior_probs[:, 1:][:, half]  # after each step of the second half
-        q_c = probs.reshape(*probs.shape[:2], C, -1).sum(-1).mean(1).numpy()  # (B, C)
+        # q(c) reads the mixture's components: the oracle's and PEARL's beliefs have one
+        mixture = probs.shape[-1] > 1
+        q_c = probs.reshape(*probs.shape[:2], C, -1).sum(-1).mean(1).numpy() if mixture else None  # (B, C)
         std = read_std(exp, ro.enc[:, 1:][:, half])  # (B,) or None
         spread = policy_std(exp, ro.obs[:, half], ro.enc[:, :-1][:, half])  # (B,) or None
         tasks = []
@@ -74,7 +76,7 @@ def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None 
                     "velocity": float(vel[b, half].mean()),
                     "final_x": float(x[b, -1]),
                     "score": float(final[split]["scores"][b]),
-                    "channel_probs": q_c[b].tolist(),
+                    "channel_probs": q_c[b].tolist() if mixture else None,
                 }
                 | ({} if std is None else {"read_std": float(std[b])})
                 | ({} if spread is None else {"policy_std": float(spread[b])})
@@ -90,7 +92,7 @@ def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None 
                 "iqm_score": iqm([t["score"] for t in fam]),
                 "stands_still": float(np.mean([abs(t["velocity"]) < STILL for t in fam])),
                 "estimate_target_corr": float(np.corrcoef(est, target)[0, 1]) if len(fam) > 2 else float("nan"),
-                "channel_probs": np.mean([t["channel_probs"] for t in fam], axis=0).tolist(),
+                "channel_probs": np.mean([t["channel_probs"] for t in fam], axis=0).tolist() if mixture else None,
             }
             for key in ("read_std", "policy_std"):
                 if key in fam[0]:
@@ -115,8 +117,8 @@ def read_std(exp, enc) -> np.ndarray | None:
 @torch.no_grad()
 def policy_std(exp, obs, enc) -> np.ndarray | None:
     """(B,) the mean std of the policy's Gaussian before its tanh at the steps of ``obs`` (B, T, L),
-    read with the encodings it acted on, ``enc`` (B, T, E); None for an agent without one policy."""
-    policy = getattr(exp.agent, "policy", None)
+    read with the encodings it acted on, ``enc`` (B, T, E); None for an agent without a SAC policy."""
+    policy = getattr(getattr(exp.agent, "sac", None), "policy", None)  # STABLE's and PEARL's SAC
     if policy is None or not hasattr(policy, "distribution"):
         return None
     _, log_std = policy.distribution(obs.reshape(-1, obs.shape[-1]), enc.reshape(-1, enc.shape[-1]))
@@ -166,7 +168,7 @@ def main(argv=None) -> int:
                 print(
                     f"| {run_dir} | {split} | {name} | {f['tasks']} | {f['iqm_score']:.3f} | {f['median_score']:.2f} | "
                     f"{f['stands_still']:.2f} | {f['estimate_target_corr']:.2f} | "
-                    f"{' / '.join(f'{q:.2f}' for q in f['channel_probs'])} | "
+                    f"{' / '.join(f'{q:.2f}' for q in f['channel_probs'] or ())} | "
                     f"{f.get('median_policy_std', float('nan')):.3f} |"
                 )
             g = block["families"].get("velocity", {}).get("read_as_goal")
