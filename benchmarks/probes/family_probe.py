@@ -3,11 +3,12 @@
 For every evaluation task (test and OOD), over the second half of the final policy's episode:
 the mean of the most likely posterior component (the encoder's estimate of the task parameter,
 in its own units), the std of the component the policy read (where its input carries it: the
-"sample" input's confidence), the mean probability of each task channel q(c), the mean action, the std of the policy's
-Gaussian before its tanh (``policy_std``: how wide the actions are that training samples, where
-the protocol acts with the mean), the mean velocity reached, and the task's score. Per family it
-summarises how often the agent stands still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of
-estimate and target (the latent's sign and scale are the encoder's own, and may differ between
+"sample" input's confidence), the mean probability of each task channel q(c) (for a mixture
+belief), the mean action, the std of the policy's Gaussian before its tanh (``policy_std``: how
+wide the actions are that training samples, where the protocol acts with the mean), the mean
+velocity reached, and the task's score. Per family it summarises how often the agent stands
+still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of estimate and
+target (the latent's sign and scale are the encoder's own, and may differ between
 families). For the velocity family it also checks whether each episode ends where the goal
 family's estimate-to-goal map would put a goal (``goal_reading``). Writes --out (JSON) if given.
 
