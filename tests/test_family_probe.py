@@ -1,4 +1,4 @@
-"""The family probe (benchmarks/probes) reads the policy's spread at the steps it acted on."""
+"""The family probe (benchmarks/probes): the policy's spread at the steps it acted on, and its aim."""
 
 import importlib.util
 from pathlib import Path
@@ -32,3 +32,14 @@ def test_policy_std_is_none_for_an_agent_without_a_sac_policy():
     assert (
         probe.policy_std(SimpleNamespace(agent=SimpleNamespace()), torch.zeros(1, 1, 1), torch.zeros(1, 1, 1)) is None
     )
+
+
+def test_velocity_aim_fits_the_velocity_reached_against_targets_away_from_zero():
+    tasks = [{"target": v, "velocity": 0.5 * v + 0.1} for v in (0.3, 0.6, 0.9, -0.5)]
+    tasks.append({"target": 0.05, "velocity": 3.0})  # below min_target: left out
+    aim = probe.velocity_aim(tasks)
+    assert aim["tasks"] == 4
+    np.testing.assert_allclose(aim["slope"], 0.5, rtol=1e-9)
+    errors = [abs(0.1 - 0.5 * v) for v in (0.3, 0.6, 0.9, -0.5)]
+    np.testing.assert_allclose(aim["median_abs_error"], np.median(errors), rtol=1e-9)
+    assert probe.velocity_aim(tasks[:2]) is None  # too few tasks to fit

@@ -10,7 +10,8 @@ velocity reached, and the task's score. Per family it summarises how often the a
 still (|mean velocity| < 0.1; in a goal task: it arrived) and the correlation of estimate and
 target (the latent's sign and scale are the encoder's own, and may differ between
 families). For the velocity family it also checks whether each episode ends where the goal
-family's estimate-to-goal map would put a goal (``goal_reading``). Writes --out (JSON) if given.
+family's estimate-to-goal map would put a goal (``goal_reading``), and how the velocity reached
+follows v* (``aim``: slope and median error). Writes --out (JSON) if given.
 
     python benchmarks/probes/family_probe.py RUN_DIR [RUN_DIR ...] [--actions mean|sample]
         [--eval-tasks N] [--out FILE] [--tasks]
@@ -36,6 +37,7 @@ from stable_metarl.eval.metrics import iqm
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
+AIM_MIN_TARGET = 0.2  # velocity targets the aim is measured on: |v*| above this
 
 
 def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None = None) -> dict:
@@ -98,6 +100,8 @@ def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None 
             for key in ("read_std", "policy_std"):
                 if key in fam[0]:
                     families[name][f"median_{key}"] = float(np.median([t[key] for t in fam]))
+        if "velocity" in families:
+            families["velocity"]["aim"] = velocity_aim([t for t in tasks if t["family"] == "velocity"])
         goal_like = goal_reading(tasks)
         if goal_like is not None:
             families["velocity"]["read_as_goal"] = goal_like
@@ -124,6 +128,22 @@ def policy_std(exp, obs, enc) -> np.ndarray | None:
         return None
     _, log_std = policy.distribution(obs.reshape(-1, obs.shape[-1]), enc.reshape(-1, enc.shape[-1]))
     return log_std.exp().reshape(obs.shape[0], -1).mean(1).numpy()
+
+
+def velocity_aim(tasks: list[dict], min_target: float = AIM_MIN_TARGET) -> dict | None:
+    """How the velocity reached follows v* where |v*| > min_target (the slowest targets leave a
+    score's denominator tiny): the least-squares slope of velocity on target (1: on aim; below 1:
+    too slow for fast targets and too fast for slow ones) and the median |velocity - v*|."""
+    kept = [t for t in tasks if abs(t["target"]) > min_target]
+    if len(kept) < 3:
+        return None
+    target, vel = np.array([t["target"] for t in kept]), np.array([t["velocity"] for t in kept])
+    return {
+        "min_target": min_target,
+        "tasks": len(kept),
+        "slope": float(np.polyfit(target, vel, 1)[0]),
+        "median_abs_error": float(np.median(np.abs(vel - target))),
+    }
 
 
 def goal_reading(tasks: list[dict]) -> dict | None:
