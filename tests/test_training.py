@@ -144,6 +144,23 @@ def test_eval_command_samples_actions_on_request(tmp_path, capsys):
     assert "train.eval_latent_noise=-0.5" in capsys.readouterr().err
 
 
+def test_load_experiment_sets_evaluation_keys_alone(tmp_path):
+    """A finished run evaluated on other numbers of tasks (drawn from its seed); keys that the
+    checkpoint holds, and values out of range, are refused by name."""
+    run = tmp_path / "run"
+    train(tiny_cfg(**{"train.epochs": 1}), run, progress=False)
+    own = load_experiment(run)
+    more = load_experiment(run, evaluation={"env.num_test_tasks": 7, "env.num_ood_tasks": 5})
+    assert [len(more.eval_tasks[s]) for s in ("test", "ood")] == [7, 5]
+    _, rollouts = more.evaluate()
+    assert rollouts["test"].act.shape[0] == 7
+    assert own.cfg.env.num_test_tasks != 7  # the run itself is unchanged
+    with pytest.raises(ConfigError, match="sac.hidden"):
+        load_experiment(run, evaluation={"sac.hidden": 8})
+    with pytest.raises(ConfigError, match="env.num_test_tasks"):
+        load_experiment(run, evaluation={"env.num_test_tasks": 0})
+
+
 def sampled_latents_and_component_means(ro, agent):
     """The z each step of an evaluation rollout read, and every component's mean there."""
     C = agent.spaces.num_channels

@@ -49,9 +49,7 @@ def ideal_action(task) -> float | None:
 
 def probe_run(run_dir: Path, every: int, actions: str | None = None) -> dict:
     torch.manual_seed(0)  # the same evaluation episodes every time
-    exp = load_experiment(run_dir)
-    if actions is not None:
-        exp.cfg.train.eval_actions = actions
+    exp = load_experiment(run_dir, evaluation={} if actions is None else {"train.eval_actions": actions})
     _, rollouts = exp.evaluate()
     sac = exp.agent.sac
     out = {"run_dir": str(run_dir), "alpha": float(sac.alpha), "eval_actions": exp.cfg.train.eval_actions, "splits": {}}

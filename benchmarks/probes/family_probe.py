@@ -31,7 +31,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from stable_metarl.algorithms.experiment import task_pools
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
@@ -42,12 +41,8 @@ AIM_MIN_TARGET = 0.2  # velocity targets the aim is measured on: |v*| above this
 
 def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None = None) -> dict:
     torch.manual_seed(0)  # the episodes' latent-sampling noise: the same episodes every time
-    exp = load_experiment(run_dir)
-    if actions is not None:
-        exp.cfg.train.eval_actions = actions
-    if eval_tasks is not None:
-        exp.cfg.env.num_test_tasks = exp.cfg.env.num_ood_tasks = eval_tasks
-        _, exp.eval_tasks = task_pools(exp.cfg, exp.env)
+    evaluation = {"train.eval_actions": actions, "env.num_test_tasks": eval_tasks, "env.num_ood_tasks": eval_tasks}
+    exp = load_experiment(run_dir, evaluation={k: v for k, v in evaluation.items() if v is not None})
     final, rollouts = exp.evaluate()
     step = exp.env.step_size
     out = {

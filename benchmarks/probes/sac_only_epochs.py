@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     if args.epochs < 1:
         ap.error(f"--epochs {args.epochs}: expected at least 1")
     torch.set_num_threads(1)
-    exp = load_experiment(args.run_dir)
+    exp = load_experiment(args.run_dir, evaluation={} if args.actions is None else {"train.eval_actions": args.actions})
     if not hasattr(exp, "train_policy"):
         ap.error(f"{args.run_dir}: train.algorithm {exp.cfg.train.algorithm!r} has no SAC-only epoch")
     if args.critic_channel_power is not None:
@@ -70,8 +70,6 @@ def main(argv=None) -> int:
         if args.target_entropy_factor <= 0:
             ap.error(f"--target-entropy-factor {args.target_entropy_factor}: expected a value > 0")
         exp.agent.sac.target_entropy = -args.target_entropy_factor * exp.agent.spaces.action.dim
-    if args.actions is not None:
-        exp.cfg.train.eval_actions = args.actions
     means, families = scores(exp)
     rows = [{"sac_only_epochs": 0, "scores": means, "family_iqm": families}]
     for k in range(args.epochs):

@@ -67,12 +67,8 @@ def _print_resume_changes(changes: dict) -> None:
 def _eval(args) -> int:
     from stable_metarl.algorithms.runner import load_experiment
 
-    exp = load_experiment(args.run_dir)
-    if args.actions:  # evaluation only: the run's training is not touched
-        exp.cfg.train.eval_actions = args.actions
-    if args.latent_noise is not None:  # checked as the config key it sets
-        exp.cfg.train.eval_latent_noise = args.latent_noise
-        exp.cfg.validate(check_device=False)
+    evaluation = {"train.eval_actions": args.actions, "train.eval_latent_noise": args.latent_noise}
+    exp = load_experiment(args.run_dir, evaluation={k: v for k, v in evaluation.items() if v is not None})
     results, _ = exp.evaluate()
     out = {split: {k: v for k, v in r.items() if k != "scores"} for split, r in results.items()}
     protocol = {"eval_actions": exp.cfg.train.eval_actions, "eval_latent_noise": exp.cfg.eval_latent_noise()}

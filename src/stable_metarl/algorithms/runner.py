@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 import yaml
@@ -28,7 +29,7 @@ from stable_metarl.algorithms.run_dir import (
     remove_temporaries,
 )
 from stable_metarl.algorithms.stable import StableExperiment
-from stable_metarl.config import ExperimentConfig, apply_overrides, flatten, load_run_config
+from stable_metarl.config import ConfigError, ExperimentConfig, apply_overrides, flatten, load_run_config
 from stable_metarl.eval.metrics import stability, time_to_threshold
 from stable_metarl.sac.trainer import NonFiniteLossError
 from stable_metarl.utils.io import atomic_write_text, read_metrics, strict_dumps
@@ -286,11 +287,25 @@ def make_experiment(cfg: ExperimentConfig) -> Experiment:
     return {"stable": StableExperiment, "pearl": PearlExperiment}[cfg.train.algorithm](cfg)
 
 
-def load_experiment(run_dir: str | Path, device: str | None = None) -> Experiment:
+#: keys that change how a finished run is evaluated and nothing its checkpoint holds
+EVALUATION_KEYS = ("train.eval_actions", "train.eval_latent_noise", "env.num_test_tasks", "env.num_ood_tasks")
+
+
+def load_experiment(
+    run_dir: str | Path, device: str | None = None, evaluation: dict[str, Any] | None = None
+) -> Experiment:
     """A run directory's experiment at its checkpoint, on ``device``; by default on the device it
-    trained on, or on the CPU where this machine lacks that device (evaluating a GPU run here)."""
+    trained on, or on the CPU where this machine lacks that device (evaluating a GPU run here).
+    ``evaluation`` sets keys of ``EVALUATION_KEYS`` (the protocol, the number of evaluation
+    tasks, drawn from the run's seed) for this evaluation only; the run directory is not written."""
     run_dir = Path(run_dir)
     cfg = load_run_config(run_dir)
+    evaluation = dict(evaluation or {})
+    unknown = sorted(set(evaluation) - set(EVALUATION_KEYS))
+    if unknown:
+        raise ConfigError(f"evaluation keys {unknown}: expected keys of {list(EVALUATION_KEYS)}")
+    if evaluation:  # checked as the config keys they set
+        cfg = apply_overrides(cfg, evaluation).validate(check_device=False)
     if device is None and not cfg.device_available():
         device = "cpu"
     if device is not None:
