@@ -14,12 +14,15 @@ family's estimate-to-goal map would put a goal (``goal_reading``), and how the v
 follows v* (``aim``: slope and median error). Writes --out (JSON) if given.
 
     python benchmarks/probes/family_probe.py RUN_DIR [RUN_DIR ...] [--actions mean|sample]
-        [--eval-tasks N] [--out FILE] [--tasks]
+        [--eval-tasks N] [--latent-noise X] [--sampled-steps START:STOP] [--out FILE] [--tasks]
 
 ``--actions`` evaluates with the policy's mean or with sampled actions (default: the run's
 ``train.eval_actions``), as ``stable-metarl evaluate --actions`` does. ``--eval-tasks N`` draws
 N test and N OOD tasks from the run's seed instead of its own 20 and 20: with 7-13 tasks of a
 family per split, two evaluations of one checkpoint differ by up to 0.15 in a family's IQM.
+``--latent-noise 0`` lets the policy read the component's mean (``train.eval_latent_noise``).
+``--sampled-steps 0:50`` acts with the mean protocol except in the first 50 steps of each
+episode, where actions are sampled: exploration first, then the mean.
 """
 
 from __future__ import annotations
@@ -33,21 +36,44 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm
+from stable_metarl.eval.sampled_stretch import SampledInStretch, parse_stretch
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
 AIM_MIN_TARGET = 0.2  # velocity targets the aim is measured on: |v*| above this
 
 
-def probe_run(run_dir: Path, actions: str | None = None, eval_tasks: int | None = None) -> dict:
+def probe_run(
+    run_dir: Path,
+    actions: str | None = None,
+    eval_tasks: int | None = None,
+    latent_noise: float | None = None,
+    sampled_steps: tuple[int, int] | None = None,
+) -> dict:
+    """``sampled_steps`` (start, stop): act with the mean except in that stretch of each episode."""
     torch.manual_seed(0)  # the episodes' latent-sampling noise: the same episodes every time
-    evaluation = {"train.eval_actions": actions, "env.num_test_tasks": eval_tasks, "env.num_ood_tasks": eval_tasks}
+    if sampled_steps is not None:
+        if actions == "sample":
+            raise ValueError(
+                "sampled_steps: a stretch of sampled actions needs the mean protocol, not --actions sample"
+            )
+        actions = "mean"
+    evaluation = {
+        "train.eval_actions": actions,
+        "train.eval_latent_noise": latent_noise,
+        "env.num_test_tasks": eval_tasks,
+        "env.num_ood_tasks": eval_tasks,
+    }
     exp = load_experiment(run_dir, evaluation={k: v for k, v in evaluation.items() if v is not None})
+    if sampled_steps is not None:
+        exp.agent = SampledInStretch(exp.agent, *sampled_steps)
     final, rollouts = exp.evaluate()
     step = exp.env.step_size
     out = {
         "run_dir": str(run_dir),
         "eval_actions": exp.cfg.train.eval_actions,
+        "eval_latent_noise": exp.cfg.eval_latent_noise(),
+        "sampled_steps": list(sampled_steps) if sampled_steps is not None else None,
         "eval_tasks": {split: len(tasks) for split, tasks in exp.eval_tasks.items()},
         "splits": {},
     }
@@ -167,7 +193,22 @@ def main(argv=None) -> int:
     parser.add_argument("--tasks", action="store_true", help="also print every task")
     parser.add_argument("--actions", choices=("mean", "sample"), default=None, help="default: the run's")
     parser.add_argument("--eval-tasks", type=int, default=None, help="test and OOD tasks each (default: the run's)")
+    parser.add_argument(
+        "--latent-noise",
+        type=float,
+        default=None,
+        help="evaluation's latent noise, 0: the component's mean (default: the run's)",
+    )
+    parser.add_argument(
+        "--sampled-steps",
+        type=parse_stretch,
+        default=None,
+        metavar="START:STOP",
+        help="act with the mean except in this stretch of each episode's steps (sampled there)",
+    )
     args = parser.parse_args(argv)
+    if args.sampled_steps is not None and args.actions == "sample":
+        parser.error("--sampled-steps needs the mean protocol: leave out --actions sample")
     if args.eval_tasks is not None and args.eval_tasks < 1:
         parser.error(f"--eval-tasks {args.eval_tasks}: expected at least 1")
     results = []
@@ -177,7 +218,7 @@ def main(argv=None) -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for run_dir in args.run_dirs:
-        res = probe_run(run_dir, args.actions, args.eval_tasks)
+        res = probe_run(run_dir, args.actions, args.eval_tasks, args.latent_noise, args.sampled_steps)
         results.append(res)
         for split, block in res["splits"].items():
             for name, f in block["families"].items():

@@ -23,41 +23,11 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.evaluator import evaluate
+from stable_metarl.eval.sampled_stretch import SampledInStretch, parse_stretch
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 #: where the agent stays: its mean position over the episode's last steps
 STAY_STEPS = 50
-
-
-class SampledInStretch:
-    """The agent, acting with sampled actions at steps [start, stop) of each episode and with the
-    policy mean elsewhere. The rollout calls ``act`` once per step for the whole batch, after
-    asking for the episode's ``belief``."""
-
-    def __init__(self, agent, start: int, stop: int) -> None:
-        self.agent, self.start, self.stop, self.step = agent, start, stop, 0
-
-    def __getattr__(self, name):
-        return getattr(self.agent, name)
-
-    def belief(self, batched_env):
-        self.step = 0  # a new split's episodes start
-        return self.agent.belief(batched_env)
-
-    def act(self, obs: torch.Tensor, enc: torch.Tensor, *, deterministic: bool) -> torch.Tensor:
-        sampled = self.start <= self.step < self.stop
-        self.step += 1
-        return self.agent.act(obs, enc, deterministic=deterministic and not sampled)
-
-
-def parse_stretch(text: str) -> tuple[int, int]:
-    try:
-        start, stop = (int(part) for part in text.split(":"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"stretch {text!r}: expected START:STOP, two integers") from None
-    if not 0 <= start <= stop:
-        raise argparse.ArgumentTypeError(f"stretch {text!r}: expected 0 <= START <= STOP")
-    return start, stop
 
 
 def evaluate_stretch(exp, start: int, stop: int) -> dict:
