@@ -5,7 +5,7 @@ import argparse
 import pytest
 import torch
 
-from stable_metarl.eval.sampled_stretch import SampledInStretch, parse_stretch
+from stable_metarl.eval.sampled_stretch import SampledInStretch, evaluate_sampled_in, parse_stretch
 
 
 class RecordingAgent:
@@ -57,3 +57,27 @@ def test_bad_stretches_are_refused_with_the_expected_form():
     for text in ("50", "a:b", "5:2", "-1:3"):
         with pytest.raises(argparse.ArgumentTypeError, match="expected .*START.*STOP"):
             parse_stretch(text)
+
+
+class Experiment:
+    def __init__(self, fail: bool = False):
+        self.agent, self.fail, self.seen = RecordingAgent(), fail, None
+
+    def evaluate(self):
+        self.seen = self.agent
+        if self.fail:
+            raise RuntimeError("evaluation failed")
+        return "results"
+
+
+def test_evaluate_sampled_in_wraps_the_agent_for_one_evaluation_only():
+    exp = Experiment()
+    agent = exp.agent
+    assert evaluate_sampled_in(exp, (0, 5)) == "results"
+    assert isinstance(exp.seen, SampledInStretch) and exp.agent is agent
+    assert evaluate_sampled_in(exp, None) == "results" and exp.seen is agent
+    failing = Experiment(fail=True)
+    agent = failing.agent
+    with pytest.raises(RuntimeError):
+        evaluate_sampled_in(failing, (0, 5))
+    assert failing.agent is agent  # restored when the evaluation raises

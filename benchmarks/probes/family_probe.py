@@ -36,7 +36,7 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm
-from stable_metarl.eval.sampled_stretch import SampledInStretch, parse_stretch
+from stable_metarl.eval.sampled_stretch import evaluate_sampled_in, parse_stretch
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
@@ -65,9 +65,7 @@ def probe_run(
         "env.num_ood_tasks": eval_tasks,
     }
     exp = load_experiment(run_dir, evaluation={k: v for k, v in evaluation.items() if v is not None})
-    if sampled_steps is not None:
-        exp.agent = SampledInStretch(exp.agent, *sampled_steps)
-    final, rollouts = exp.evaluate()
+    final, rollouts = evaluate_sampled_in(exp, sampled_steps)
     step = exp.env.step_size
     out = {
         "run_dir": str(run_dir),

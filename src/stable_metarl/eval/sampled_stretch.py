@@ -45,3 +45,16 @@ def parse_stretch(text: str) -> tuple[int, int]:
     if not 0 <= start <= stop:
         raise argparse.ArgumentTypeError(f"stretch {text!r}: expected 0 <= START <= STOP")
     return start, stop
+
+
+def evaluate_sampled_in(exp, sampled_steps: tuple[int, int] | None):
+    """``exp.evaluate()`` with the agent sampling in ``sampled_steps`` (start, stop) of every
+    episode, or as it is with None; the experiment keeps its own agent afterwards."""
+    if sampled_steps is None:
+        return exp.evaluate()
+    agent = exp.agent
+    exp.agent = SampledInStretch(agent, *sampled_steps)
+    try:
+        return exp.evaluate()
+    finally:
+        exp.agent = agent
