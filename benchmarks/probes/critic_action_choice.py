@@ -29,7 +29,8 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.envs.toy_dynamics import VELOCITY
-from stable_metarl.eval.sampled_stretch import evaluate_sampled_in, parse_stretch
+from stable_metarl.eval.probe_options import add_evaluation_options, check_evaluation_options, evaluation_keys
+from stable_metarl.eval.sampled_stretch import evaluate_sampled_in
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 GRID = torch.linspace(-1.0, 1.0, 81)  # the first action axis; the other axes at the policy's action
@@ -73,25 +74,13 @@ def probe_run(
     run_dir: Path,
     every: int,
     actions: str | None = None,
-    sampled_steps: tuple[int, int] | None = None,
     eval_tasks: int | None = None,
     latent_noise: float | None = None,
+    sampled_steps: tuple[int, int] | None = None,
 ) -> dict:
     """``sampled_steps`` (start, stop): act with the mean except in that stretch of each episode."""
     torch.manual_seed(0)  # the same evaluation episodes every time
-    if sampled_steps is not None:
-        if actions == "sample":
-            raise ValueError(
-                "sampled_steps: a stretch of sampled actions needs the mean protocol, not --actions sample"
-            )
-        actions = "mean"
-    evaluation = {
-        "train.eval_actions": actions,
-        "train.eval_latent_noise": latent_noise,
-        "env.num_test_tasks": eval_tasks,
-        "env.num_ood_tasks": eval_tasks,
-    }
-    exp = load_experiment(run_dir, evaluation={k: v for k, v in evaluation.items() if v is not None})
+    exp = load_experiment(run_dir, evaluation=evaluation_keys(actions, eval_tasks, latent_noise, sampled_steps))
     _, rollouts = evaluate_sampled_in(exp, sampled_steps)
     sac = exp.agent.sac
     out = {
@@ -162,27 +151,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dirs", type=Path, nargs="+")
     parser.add_argument("--every", type=int, default=10, help="every k-th state of the second half")
-    parser.add_argument("--actions", choices=("mean", "sample"), default=None, help="default: the run's")
-    parser.add_argument(
-        "--sampled-steps",
-        type=parse_stretch,
-        default=None,
-        metavar="START:STOP",
-        help="act with the mean except in this stretch of each episode's steps (sampled there)",
-    )
-    parser.add_argument("--eval-tasks", type=int, default=None, help="test and OOD tasks each (default: the run's)")
-    parser.add_argument(
-        "--latent-noise",
-        type=float,
-        default=None,
-        help="evaluation's latent noise, 0: the component's mean (default: the run's)",
-    )
     parser.add_argument("--out", type=Path, default=None)
+    add_evaluation_options(parser)
     args = parser.parse_args(argv)
-    if args.eval_tasks is not None and args.eval_tasks < 1:
-        parser.error(f"--eval-tasks {args.eval_tasks}: expected at least 1")
-    if args.sampled_steps is not None and args.actions == "sample":
-        parser.error("--sampled-steps needs the mean protocol: leave out --actions sample")
+    check_evaluation_options(parser, args)
     if args.every < 1:
         parser.error(f"--every {args.every}: expected at least 1")
     torch.set_num_threads(1)
@@ -193,7 +165,7 @@ def main(argv=None) -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for run_dir in args.run_dirs:
-        res = probe_run(run_dir, args.every, args.actions, args.sampled_steps, args.eval_tasks, args.latent_noise)
+        res = probe_run(run_dir, args.every, args.actions, args.eval_tasks, args.latent_noise, args.sampled_steps)
         results.append(res)
         for split, block in res["splits"].items():
             for name, f in block["families"].items():

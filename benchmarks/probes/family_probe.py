@@ -36,7 +36,8 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm
-from stable_metarl.eval.sampled_stretch import evaluate_sampled_in, parse_stretch
+from stable_metarl.eval.probe_options import add_evaluation_options, check_evaluation_options, evaluation_keys
+from stable_metarl.eval.sampled_stretch import evaluate_sampled_in
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 STILL = 0.1  # |mean velocity| below this (of at most 1) counts as standing still
@@ -52,19 +53,7 @@ def probe_run(
 ) -> dict:
     """``sampled_steps`` (start, stop): act with the mean except in that stretch of each episode."""
     torch.manual_seed(0)  # the episodes' latent-sampling noise: the same episodes every time
-    if sampled_steps is not None:
-        if actions == "sample":
-            raise ValueError(
-                "sampled_steps: a stretch of sampled actions needs the mean protocol, not --actions sample"
-            )
-        actions = "mean"
-    evaluation = {
-        "train.eval_actions": actions,
-        "train.eval_latent_noise": latent_noise,
-        "env.num_test_tasks": eval_tasks,
-        "env.num_ood_tasks": eval_tasks,
-    }
-    exp = load_experiment(run_dir, evaluation={k: v for k, v in evaluation.items() if v is not None})
+    exp = load_experiment(run_dir, evaluation=evaluation_keys(actions, eval_tasks, latent_noise, sampled_steps))
     final, rollouts = evaluate_sampled_in(exp, sampled_steps)
     step = exp.env.step_size
     out = {
@@ -189,26 +178,9 @@ def main(argv=None) -> int:
     parser.add_argument("run_dirs", type=Path, nargs="+")
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--tasks", action="store_true", help="also print every task")
-    parser.add_argument("--actions", choices=("mean", "sample"), default=None, help="default: the run's")
-    parser.add_argument("--eval-tasks", type=int, default=None, help="test and OOD tasks each (default: the run's)")
-    parser.add_argument(
-        "--latent-noise",
-        type=float,
-        default=None,
-        help="evaluation's latent noise, 0: the component's mean (default: the run's)",
-    )
-    parser.add_argument(
-        "--sampled-steps",
-        type=parse_stretch,
-        default=None,
-        metavar="START:STOP",
-        help="act with the mean except in this stretch of each episode's steps (sampled there)",
-    )
+    add_evaluation_options(parser)
     args = parser.parse_args(argv)
-    if args.sampled_steps is not None and args.actions == "sample":
-        parser.error("--sampled-steps needs the mean protocol: leave out --actions sample")
-    if args.eval_tasks is not None and args.eval_tasks < 1:
-        parser.error(f"--eval-tasks {args.eval_tasks}: expected at least 1")
+    check_evaluation_options(parser, args)
     results = []
     print(
         "| run | split | family | tasks | IQM score | median score | stands still | corr(estimate, target) | q(c) "
