@@ -40,10 +40,15 @@ GRID = torch.linspace(-1.0, 1.0, 81)  # the first action axis; the other axes at
 def critic_values(critic, obs: torch.Tensor, act: torch.Tensor, enc: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
     """(T, G): min over the ensemble of Q(s_t, a_t with its first axis set to grid[g], enc_t)."""
     T, G = obs.shape[0], grid.shape[0]
-    acts = act.repeat_interleave(G, 0).clone()
-    acts[:, 0] = grid.repeat(T)
-    q = critic(obs.repeat_interleave(G, 0), acts, enc.repeat_interleave(G, 0))
+    q = critic(obs.repeat_interleave(G, 0), actions_on_grid(act, grid), enc.repeat_interleave(G, 0))
     return q.min(0).values.reshape(T, G)
+
+
+def actions_on_grid(act: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+    """(T G, A): each step's action repeated G times, its first axis set to grid[g] in turn."""
+    acts = act.repeat_interleave(grid.shape[0], 0).clone()
+    acts[:, 0] = grid.repeat(act.shape[0])
+    return acts
 
 
 @torch.no_grad()
@@ -56,9 +61,9 @@ def decoder_argmax(exp, obs: torch.Tensor, enc: torch.Tensor, act: torch.Tensor,
     C, n = exp.cfg.encoder.num_channels, exp.agent.spaces.latent.dim
     c, z = enc[:, :C], enc[:, C : C + n]
     T, G = obs.shape[0], grid.shape[0]
-    acts = act.repeat_interleave(G, 0).clone()
-    acts[:, 0] = grid.repeat(T)
-    _, r = exp.agent.decoder(obs.repeat_interleave(G, 0), acts, c.repeat_interleave(G, 0), z.repeat_interleave(G, 0))
+    _, r = exp.agent.decoder(
+        obs.repeat_interleave(G, 0), actions_on_grid(act, grid), c.repeat_interleave(G, 0), z.repeat_interleave(G, 0)
+    )
     return grid[r.reshape(T, G).argmax(1)]
 
 

@@ -27,6 +27,7 @@ import torch
 
 from stable_metarl.algorithms.runner import load_experiment
 from stable_metarl.eval.metrics import iqm
+from stable_metarl.eval.probe_options import evaluation_keys
 from stable_metarl.utils.io import atomic_write_text, strict_dumps
 
 
@@ -57,7 +58,7 @@ def main(argv=None) -> int:
     if args.epochs < 1:
         ap.error(f"--epochs {args.epochs}: expected at least 1")
     torch.set_num_threads(1)
-    exp = load_experiment(args.run_dir, evaluation={} if args.actions is None else {"train.eval_actions": args.actions})
+    exp = load_experiment(args.run_dir, evaluation=evaluation_keys(args.actions))
     if not hasattr(exp, "train_policy"):
         ap.error(f"{args.run_dir}: train.algorithm {exp.cfg.train.algorithm!r} has no SAC-only epoch")
     if args.critic_channel_power is not None:

@@ -66,9 +66,9 @@ def _print_resume_changes(changes: dict) -> None:
 
 def _eval(args) -> int:
     from stable_metarl.algorithms.runner import load_experiment
+    from stable_metarl.eval.probe_options import evaluation_keys
 
-    evaluation = {"train.eval_actions": args.actions, "train.eval_latent_noise": args.latent_noise}
-    exp = load_experiment(args.run_dir, evaluation={k: v for k, v in evaluation.items() if v is not None})
+    exp = load_experiment(args.run_dir, evaluation=evaluation_keys(args.actions, latent_noise=args.latent_noise))
     results, _ = exp.evaluate()
     out = {split: {k: v for k, v in r.items() if k != "scores"} for split, r in results.items()}
     protocol = {"eval_actions": exp.cfg.train.eval_actions, "eval_latent_noise": exp.cfg.eval_latent_noise()}
