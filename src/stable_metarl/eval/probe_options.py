@@ -1,5 +1,6 @@
-"""The evaluation options the probes of finished runs share (benchmarks/probes): which protocol
-acts, on how many tasks, with how much latent noise, and where actions are sampled."""
+"""The options for evaluating a finished run that the probes (benchmarks/probes) share, and the
+evaluation keys they set, which the ``eval`` command builds the same way: which protocol acts, on
+how many tasks, with how much latent noise, and where actions are sampled."""
 
 from __future__ import annotations
 
